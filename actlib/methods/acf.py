@@ -116,6 +116,10 @@ class ACFModel(nn.Module):
     def encode(self, obs):
         return self.encoder(obs)
 
+    def factor_energies(self, z_next, actions, z):
+        """``E^k(z'^k, a, z)`` for matching rows: ``[N, K], int [N], [N, K] -> [N, K]``."""
+        return self.energies(z_next, actions, z)
+
     def terms(self, z, actions, z_next, candidates):
         """The energy arrays the losses need, for latents ``z, z_next: [N, K]``.
 
@@ -203,6 +207,8 @@ class ACF(NamedTuple):
         model: the flax module (for ``model.apply(params, ..., method=...)``).
         init: ``init(key) -> params``.
         encode: ``encode(params, obs) -> z: [N, K]`` (no noise).
+        energy: ``energy(params, z_next, actions, z) -> [N, K]``, the per-factor energies
+            ``E^k(z'^k, a, z)`` of matching rows (what Nash-ACF differentiates, §4.5.4).
         loss: ``loss(params, batch, key) -> (loss, aux)`` for :func:`actlib.train.fit`;
             ``batch`` has ``obs``, ``action``, ``next_obs`` (a :class:`Transitions` or a dict).
     """
@@ -212,6 +218,7 @@ class ACF(NamedTuple):
     init: Any
     encode: Any
     loss: Any
+    energy: Any
 
 
 def acf(config: ACFConfig, obs_shape: Sequence[int], *, input_mean=None) -> ACF:
@@ -227,6 +234,9 @@ def acf(config: ACFConfig, obs_shape: Sequence[int], *, input_mean=None) -> ACF:
     def encode(params, obs):
         return model.apply(params, obs, method=ACFModel.encode)
 
+    def energy(params, z_next, actions, z):
+        return model.apply(params, z_next, actions, z, method=ACFModel.factor_energies)
+
     def loss(params, batch, key):
         z, actions, z_next, negatives_key = noisy_latent_pair(encode, params, batch, key, config.noise_std)
         candidates = candidate_index(negatives_key, z.shape[0], config.n_negatives)
@@ -237,4 +247,4 @@ def acf(config: ACFConfig, obs_shape: Sequence[int], *, input_mean=None) -> ACF:
                  + config.lambda_inv * parts["inv"] + config.lambda_pi * parts["pi"])
         return total, parts
 
-    return ACF(config, model, init, encode, loss)
+    return ACF(config, model, init, encode, loss, energy)

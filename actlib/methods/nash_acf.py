@@ -1,0 +1,277 @@
+"""Nash-ACF — cooperative sparsity bargaining over a latent adapter (thesis Chapter 4, Algorithm 2).
+
+Phase 1 is ACF (:mod:`actlib.methods.acf`): an encoder ``g: X -> Z~`` and per-factor energies
+``E~^k(z~'^k, a, z~)``. Phase 2 freezes both and learns a bijective adapter ``f_phi: Z~ -> Z``
+(:class:`actlib.nn.CouplingAdapter`) whose representation ``z = f_phi(g(x))`` makes two kinds of
+sparsity hold at once (§4.1):
+
+* **action sparsity**: the score differences ``Δ~_a = ∇_{z~'} E~(z~', a, z~) − ∇_{z~'} E~(z~', a0, z~)``
+  (Eqs. 4.25-4.26), pulled back as ``Δ_a = J'^{-T} Δ~_a`` (Eq. 4.27), should touch few factors;
+* **temporal sparsity**: the cross-Hessian ``H~_ij = ∂²E~ / ∂z~'_i ∂z~_j`` (Eq. 4.23), pulled back as
+  ``H = J'^{-T} H~ J^{-1}`` (Eq. 4.24), should have few non-zeros per row and per column,
+
+with ``J = J_f(z~)`` and ``J' = J_f(z~')`` the adapter's Jacobians at the two ends of a transition.
+Each factor ``i`` has three players with Hoyer utilities (Eqs. 4.28-4.30; ``M`` is
+:func:`actlib.theory.hoyer_measure`)
+
+    ℓ_action^i = E[M(Δ_{i,·})],   ℓ_row^i = E[M(H_{i,·})],   ℓ_col^i = E[M(H_{·,i})],
+
+and the adapter maximises the Nash log-sum of Eq. 4.31,
+
+    L_nash = Σ_i log(d_a − ℓ_action^i) + Σ_i log(d_f − ℓ_row^i) + Σ_i log(d_f − ℓ_col^i),
+
+with disagreement points at the maximally dense values, ``d_a = |A| − 1`` (a factor that every
+action moves alike) and ``d_f = K`` (a full row/column). ``M`` never exceeds its vector length, so
+every term is defined; ``log_eps`` is added inside each log so the objective stays finite (and
+its gradient bounded by ``1 / log_eps``) at the disagreement point itself.
+
+Variants (Tables 4.1-4.2): ``players`` = ``"action+temporal"`` (A+T), ``"action"`` (A: the action
+players only) or ``"temporal"`` (T: row and column players); ``objective`` = ``"nash"`` or
+``"weighted_sum"``, which instead maximises ``Σ (d − ℓ)`` over the same players with unit weights
+(i.e. minimises the summed Hoyer measures), the additive scalarisation the bargaining replaces.
+
+Implementation note: because ``g`` and ``E~`` are frozen, ``H~`` and ``Δ~`` at the training
+transitions do not depend on ``phi``. :func:`sparsity_signals` computes them once (one
+forward-over-reverse Hessian per transition, ``jax.jacfwd`` of ``jax.grad``), and the adapter's
+steps then only differentiate the ``K x K`` Jacobians of ``f_phi``. This is Algorithm 2 exactly
+(lines 15-16 give the same arrays at every step); it only moves their computation out of the
+loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from actlib.nn import CouplingAdapter
+from actlib.theory.hoyer import hoyer_measure
+
+__all__ = ["PLAYERS", "OBJECTIVES", "NashACFConfig", "NashACF", "SparsitySignals", "nash_acf",
+           "sparsity_signals", "pull_back", "player_utilities", "bargaining_objective"]
+
+#: Player sets of the ablations of Tables 4.1-4.2.
+PLAYERS: tuple[str, ...] = ("action+temporal", "action", "temporal")
+#: How the players' utilities are combined: Nash log-sum (Eq. 4.31) or an unweighted sum.
+OBJECTIVES: tuple[str, ...] = ("nash", "weighted_sum")
+
+
+@dataclasses.dataclass(frozen=True)
+class NashACFConfig:
+    """Settings of Nash-ACF's adapter phase (Algorithm 2, lines 8-27).
+
+    Attributes:
+        n_factors: K, the latent size of the frozen ACF representation.
+        n_actions: |A|, discrete actions; ``noop_action`` is a0.
+        players: one of :data:`PLAYERS`.
+        objective: one of :data:`OBJECTIVES`.
+        adapter_layers, adapter_hidden: coupling layers and conditioner width of the adapter.
+        log_eps: added inside each log of Eq. 4.31 (guard at the disagreement point).
+        hoyer_eps: added to ``||v||²`` in the Hoyer measure (``M(0) = 0``).
+    """
+
+    n_factors: int
+    n_actions: int
+    noop_action: int = 0
+    players: str = "action+temporal"
+    objective: str = "nash"
+    adapter_layers: int = 4
+    adapter_hidden: int = 64
+    log_eps: float = 1e-3
+    hoyer_eps: float = 1e-12
+
+    def __post_init__(self):
+        if self.n_factors < 2:
+            raise ValueError(f"Nash-ACF needs n_factors >= 2; got {self.n_factors}")
+        if self.n_actions < 2:
+            raise ValueError(f"Nash-ACF needs a no-op and at least one other action; got n_actions={self.n_actions}")
+        if not 0 <= self.noop_action < self.n_actions:
+            raise ValueError(f"noop_action must be in [0, {self.n_actions}); got {self.noop_action}")
+        if self.players not in PLAYERS:
+            raise ValueError(f"unknown players {self.players!r}; expected one of {PLAYERS}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"unknown objective {self.objective!r}; expected one of {OBJECTIVES}")
+        if self.adapter_layers < 0 or self.adapter_hidden < 1:
+            raise ValueError(f"adapter_layers must be >= 0 and adapter_hidden >= 1; got "
+                             f"{self.adapter_layers}, {self.adapter_hidden}")
+        if self.log_eps <= 0 or self.hoyer_eps <= 0:
+            raise ValueError(f"log_eps and hoyer_eps must be > 0; got {self.log_eps}, {self.hoyer_eps}")
+
+    @property
+    def disagreement(self) -> tuple[float, float]:
+        """``(d_a, d_f) = (|A| − 1, K)``: the utilities' maximally dense values."""
+        return float(self.n_actions - 1), float(self.n_factors)
+
+
+class SparsitySignals(NamedTuple):
+    """Frozen-energy sparsity signals at N transitions (Eqs. 4.23, 4.25-4.26).
+
+    Attributes:
+        z, z_next: ``[N, K]`` ACF latents ``z~`` and ``z~'``.
+        cross_hessian: ``[N, K, K]``, ``H~[n, i, j] = ∂²E~(z~', a^n, z~) / ∂z~'_i ∂z~_j``.
+        score_difference: ``[N, |A| − 1, K]``, ``Δ~_a`` for every action but a0 (in index order).
+    """
+
+    z: Any
+    z_next: Any
+    cross_hessian: Any
+    score_difference: Any
+
+
+def sparsity_signals(energy, params, z, actions, z_next, *, n_actions: int, noop_action: int = 0,
+                     chunk_size: int = 2048) -> SparsitySignals:
+    """Cross-Hessians and score differences of the frozen energies at ``(z~, a, z~')``.
+
+    Args:
+        energy: ``energy(params, z_next, actions, z) -> [N, K]`` per-factor energies (the
+            ``energy`` field of :func:`actlib.methods.acf.acf`).
+        params: the frozen ACF parameters.
+        z, z_next: ``[N, K]`` latents; actions: ``int [N]``.
+        n_actions, noop_action: |A| and a0.
+        chunk_size: transitions per compiled call (bounds memory).
+
+    Returns:
+        :class:`SparsitySignals` (numpy-compatible jax arrays).
+    """
+    z, z_next = jnp.asarray(z, jnp.float32), jnp.asarray(z_next, jnp.float32)
+    actions = jnp.asarray(actions)
+    if z.ndim != 2 or z.shape != z_next.shape:
+        raise ValueError(f"z and z_next must both be [N, K]; got {z.shape} and {z_next.shape}")
+    if actions.shape != (z.shape[0],) or not jnp.issubdtype(actions.dtype, jnp.integer):
+        raise ValueError(f"actions must be int [N] with N = {z.shape[0]}; got {actions.dtype} {actions.shape}")
+    if not 0 <= noop_action < n_actions:
+        raise ValueError(f"noop_action must be in [0, {n_actions}); got {noop_action}")
+    others = jnp.array([a for a in range(n_actions) if a != noop_action])
+
+    def total_energy(z_next_row, action, z_row):
+        return energy(params, z_next_row[None], action[None], z_row[None]).sum()
+
+    score = jax.grad(total_energy, argnums=0)            # ∇_{z~'} E~, [K]
+
+    def one(z_row, action, z_next_row):
+        hessian = jax.jacfwd(score, argnums=2)(z_next_row, action, z_row)            # [K, K]
+        scores = jax.vmap(lambda b: score(z_next_row, b, z_row))(others)              # [A-1, K]
+        return hessian, scores - score(z_next_row, jnp.asarray(noop_action), z_row)
+
+    batched = jax.jit(jax.vmap(one))
+    parts = [batched(z[i:i + chunk_size], actions[i:i + chunk_size], z_next[i:i + chunk_size])
+             for i in range(0, z.shape[0], chunk_size)]
+    hessians = jnp.concatenate([p[0] for p in parts])
+    differences = jnp.concatenate([p[1] for p in parts])
+    return SparsitySignals(z, z_next, hessians, differences)
+
+
+def pull_back(jac, jac_next, cross_hessian, score_difference):
+    """Move the signals to the adapter's coordinates (Eqs. 4.24 and 4.27).
+
+    Args:
+        jac, jac_next: ``[..., K, K]`` adapter Jacobians ``J = J_f(z~)``, ``J' = J_f(z~')``.
+        cross_hessian: ``[..., K, K]`` ``H~``; score_difference: ``[..., A−1, K]`` ``Δ~``.
+
+    Returns:
+        ``(H, Δ)``: ``H = J'^{-T} H~ J^{-1}`` ``[..., K, K]`` and ``Δ = J'^{-T} [Δ~_a]_a``
+        ``[..., K, A−1]`` (row i: factor i's responses across actions).
+    """
+    left = jnp.linalg.solve(jnp.swapaxes(jac_next, -1, -2), cross_hessian)            # J'^{-T} H~
+    hessian = jnp.swapaxes(jnp.linalg.solve(jnp.swapaxes(jac, -1, -2), jnp.swapaxes(left, -1, -2)), -1, -2)
+    delta = jnp.linalg.solve(jnp.swapaxes(jac_next, -1, -2), jnp.swapaxes(score_difference, -1, -2))
+    return hessian, delta
+
+
+def player_utilities(hessian, delta, *, eps: float = 1e-12) -> dict[str, jax.Array]:
+    """The players' expected Hoyer measures (Eqs. 4.28-4.30), each ``[K]``.
+
+    Args:
+        hessian: ``[N, K, K]`` pulled-back cross-Hessians; delta: ``[N, K, A−1]`` score differences.
+
+    Returns:
+        ``{"action": E[M(Δ_{i,·})], "row": E[M(H_{i,·})], "col": E[M(H_{·,i})]}``.
+    """
+    return {
+        "action": hoyer_measure(delta, axis=-1, eps=eps).mean(0),
+        "row": hoyer_measure(hessian, axis=-1, eps=eps).mean(0),
+        "col": hoyer_measure(hessian, axis=-2, eps=eps).mean(0),
+    }
+
+
+def bargaining_objective(utilities, *, disagreement: tuple[float, float], players: str = "action+temporal",
+                         objective: str = "nash", log_eps: float = 1e-3):
+    """The scalar the adapter maximises: Eq. 4.31 (``"nash"``) or the unweighted sum.
+
+    Args:
+        utilities: :func:`player_utilities` output.
+        disagreement: ``(d_a, d_f)``.
+        players: one of :data:`PLAYERS`; objective: one of :data:`OBJECTIVES`.
+        log_eps: guard inside each log.
+    """
+    if players not in PLAYERS:
+        raise ValueError(f"unknown players {players!r}; expected one of {PLAYERS}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; expected one of {OBJECTIVES}")
+    d_action, d_factor = disagreement
+    gains = []
+    if players in ("action+temporal", "action"):
+        gains.append(d_action - utilities["action"])
+    if players in ("action+temporal", "temporal"):
+        gains += [d_factor - utilities["row"], d_factor - utilities["col"]]
+    gains = jnp.concatenate(gains)
+    if objective == "nash":
+        return jnp.log(gains + log_eps).sum()
+    return gains.sum()
+
+
+class NashACF(NamedTuple):
+    """Nash-ACF's adapter phase as pure functions.
+
+    Attributes:
+        config: the :class:`NashACFConfig`.
+        adapter: the flax :class:`actlib.nn.CouplingAdapter`.
+        init: ``init(key) -> phi`` (the identity map).
+        adapt: ``adapt(phi, z~) -> z``: ``[N, K] -> [N, K]``.
+        jacobian: ``jacobian(phi, z~) -> [N, K, K]``, per-row ``J_f(z~)``.
+        utilities: ``utilities(phi, signals) -> dict`` of the players' ``[K]`` Hoyer measures.
+        loss: ``loss(phi, batch, key) -> (−objective, aux)`` for :func:`actlib.train.fit`, with
+            ``batch`` a :class:`SparsitySignals` minibatch (or a dict with its field names).
+    """
+
+    config: NashACFConfig
+    adapter: CouplingAdapter
+    init: Any
+    adapt: Any
+    jacobian: Any
+    utilities: Any
+    loss: Any
+
+
+def nash_acf(config: NashACFConfig) -> NashACF:
+    """Build the adapter phase of Nash-ACF (Algorithm 2, lines 8-27) for ``config``."""
+    adapter = CouplingAdapter(config.n_factors, n_layers=config.adapter_layers, hidden=config.adapter_hidden)
+
+    def init(key):
+        return adapter.init(key, jnp.zeros((1, config.n_factors), jnp.float32))
+
+    def adapt(phi, z):
+        return adapter.apply(phi, z)
+
+    def jacobian(phi, z):
+        return jax.vmap(jax.jacfwd(lambda row: adapter.apply(phi, row)))(z)
+
+    def field(batch, name):
+        return batch[name] if isinstance(batch, dict) else getattr(batch, name)
+
+    def utilities(phi, batch):
+        hessian, delta = pull_back(jacobian(phi, field(batch, "z")), jacobian(phi, field(batch, "z_next")),
+                                   field(batch, "cross_hessian"), field(batch, "score_difference"))
+        return player_utilities(hessian, delta, eps=config.hoyer_eps)
+
+    def loss(phi, batch, key):
+        del key  # the adapter phase is deterministic given the minibatch
+        values = utilities(phi, batch)
+        value = bargaining_objective(values, disagreement=config.disagreement, players=config.players,
+                                     objective=config.objective, log_eps=config.log_eps)
+        aux = {f"ell_{name}": v.mean() for name, v in values.items()}
+        return -value, aux
+
+    return NashACF(config, adapter, init, adapt, jacobian, utilities, loss)
