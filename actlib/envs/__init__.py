@@ -9,9 +9,19 @@ layout and noise):
 * ``"fourrooms"``: Minigrid FourRooms with agent-relative moves (:class:`FourRooms`, K = 3);
 * ``"doorkey"``: Minigrid DoorKey (:class:`DoorKey`, K = 7).
 
+Toy DBN domains (thesis Chapter 4, §4.6.2; :mod:`actlib.envs.toy_dbn`, K = 4 continuous factors,
+observations ``float32 [16]`` from a random MLP mixing of the state, episodes of 50 steps):
+
+* ``"dbn_diagonal"``, ``"dbn_lower_triangular"``, ``"dbn_coupled_actions"``, ``"dbn_dense_dag"``,
+  ``"dbn_two_cycle"`` (:class:`DBNDiagonal`, :class:`DBNLowerTriangular`,
+  :class:`DBNCoupledActions`, :class:`DBNDenseDAG`, :class:`DBNTwoCycle`).
+
+:data:`ENV_NAMES` lists the image environments, :data:`DBN_ENV_NAMES` the toy DBN domains and
+:data:`ALL_ENV_NAMES` both; :func:`make` and :func:`collect` accept every name.
+
 Shared conventions: ``Discrete`` actions with ``a0 = 0`` the no-op; observations ``uint8``
-channels-last ``[H, W, C]``; ``info["state"]`` is the ``float32 [K]`` factor vector named by the
-class attribute ``factor_names`` (``action_names`` names the actions); ``render()`` with
+channels-last ``[H, W, C]`` (the toy DBN domains: ``float32 [16]``); ``info["state"]`` is the
+``float32 [K]`` factor vector named by the class attribute ``factor_names`` (``action_names`` names the actions); ``render()`` with
 ``render_mode="rgb_array"`` returns a large noise-free RGB picture.
 
 Usage::
@@ -22,7 +32,9 @@ Usage::
     data = collect("grid2d", 50_000, seed=0)      # actlib.data.Transitions
 
 The environments are also registered with Gymnasium as ``actlib/Lamp-v0``, ``actlib/Grid2D-v0``,
-``actlib/Taxi-v0``, ``actlib/FourRooms-v0`` and ``actlib/DoorKey-v0``.
+``actlib/Taxi-v0``, ``actlib/FourRooms-v0``, ``actlib/DoorKey-v0``, ``actlib/DBNDiagonal-v0``,
+``actlib/DBNLowerTriangular-v0``, ``actlib/DBNCoupledActions-v0``, ``actlib/DBNDenseDAG-v0`` and
+``actlib/DBNTwoCycle-v0`` (:data:`GYM_IDS` maps names to ids).
 """
 
 from __future__ import annotations
@@ -38,6 +50,14 @@ from actlib.envs.fourrooms import FourRooms
 from actlib.envs.grid2d import Grid2D
 from actlib.envs.lamp import Lamp
 from actlib.envs.taxi import Taxi
+from actlib.envs.toy_dbn import ENV_CLASSES as _DBN_CLASSES
+from actlib.envs.toy_dbn import (
+    DBNCoupledActions,
+    DBNDenseDAG,
+    DBNDiagonal,
+    DBNLowerTriangular,
+    DBNTwoCycle,
+)
 
 _REGISTRY: dict[str, type[BatchEnv]] = {
     "lamp": Lamp,
@@ -46,12 +66,15 @@ _REGISTRY: dict[str, type[BatchEnv]] = {
     "fourrooms": FourRooms,
     "doorkey": DoorKey,
 }
-ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)  # the image environments (Chapter 3)
+DBN_ENV_NAMES: tuple[str, ...] = tuple(_DBN_CLASSES)  # the toy DBN domains (Chapter 4)
+_REGISTRY.update(_DBN_CLASSES)
+ALL_ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 GYM_IDS: dict[str, str] = {name: f"actlib/{cls.__name__}-v0" for name, cls in _REGISTRY.items()}
 
 
 def make(name: str, **kwargs: Any) -> BatchEnv:
-    """Build the environment ``name`` (one of :data:`ENV_NAMES`) with constructor ``kwargs``.
+    """Build the environment ``name`` (one of :data:`ALL_ENV_NAMES`) with constructor ``kwargs``.
 
     Raises:
         KeyError: for an unknown name (the message lists the known ones).
@@ -59,7 +82,7 @@ def make(name: str, **kwargs: Any) -> BatchEnv:
     try:
         cls = _REGISTRY[name]
     except (KeyError, TypeError):
-        raise KeyError(f"unknown environment {name!r}; known environments: {', '.join(ENV_NAMES)}") from None
+        raise KeyError(f"unknown environment {name!r}; known environments: {', '.join(ALL_ENV_NAMES)}") from None
     return cls(**kwargs)
 
 
@@ -67,5 +90,6 @@ for _name, _cls in _REGISTRY.items():
     if GYM_IDS[_name] not in gym.registry:
         gym.register(GYM_IDS[_name], entry_point=f"{_cls.__module__}:{_cls.__name__}")
 
-__all__ = ["ENV_NAMES", "GYM_IDS", "make", "collect", "BatchEnv", "Lamp", "Grid2D", "Taxi",
-           "FourRooms", "DoorKey"]
+__all__ = ["ENV_NAMES", "DBN_ENV_NAMES", "ALL_ENV_NAMES", "GYM_IDS", "make", "collect", "BatchEnv",
+           "Lamp", "Grid2D", "Taxi", "FourRooms", "DoorKey", "DBNDiagonal", "DBNLowerTriangular",
+           "DBNCoupledActions", "DBNDenseDAG", "DBNTwoCycle"]

@@ -3,7 +3,8 @@
 For each environment it prints the transitions per second of :func:`actlib.envs.collect` (median
 of ``--repeats`` runs after one warm-up, uniform policy, default episode length) and of a plain
 single-environment ``step()`` loop for comparison. Figures, not assertions; tests never time
-anything. Minigrid environments include their per-episode layout generation.
+anything. Minigrid environments include their per-episode layout generation; the toy DBN domains
+(``dbn_*``) are included.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import time
 
 import numpy as np
 
-from actlib.envs import ENV_NAMES, collect, make
+from actlib.envs import ALL_ENV_NAMES, collect, make
 
 
 def bench_collect(name: str, n: int, repeats: int) -> float:
@@ -47,18 +48,19 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     parser.add_argument("--n", type=int, default=50_000, help="transitions per collect() run")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=2_000, help="single-env step() calls")
-    parser.add_argument("--envs", nargs="*", default=list(ENV_NAMES), choices=ENV_NAMES)
+    parser.add_argument("--envs", nargs="*", default=list(ALL_ENV_NAMES),
+                        choices=ALL_ENV_NAMES)
     args = parser.parse_args(argv)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"numpy {np.__version__}")
-    print(f"{'env':<10} {'obs shape':<14} {'collect (steps/s)':>18} {'env.step (steps/s)':>19}")
+    print(f"{'env':<20} {'obs shape':<14} {'collect (steps/s)':>18} {'env.step (steps/s)':>19}")
     results = {}
     for name in args.envs:
         shape = make(name).observation_space.shape
         fast = bench_collect(name, args.n, args.repeats)
         slow = bench_step(name, args.steps)
         results[name] = {"collect_steps_per_s": fast, "step_steps_per_s": slow}
-        print(f"{name:<10} {str(shape):<14} {fast:>18,.0f} {slow:>19,.0f}")
+        print(f"{name:<20} {str(shape):<14} {fast:>18,.0f} {slow:>19,.0f}")
     return results
 
 

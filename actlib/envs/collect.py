@@ -49,7 +49,8 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
     """Collect ``n_transitions`` transitions of ``env_name`` with a fixed ``seed``.
 
     Args:
-        env_name: a name in :data:`actlib.envs.ENV_NAMES` (or an already built ``actlib`` env).
+        env_name: a name in :data:`actlib.envs.ENV_NAMES` or :data:`actlib.envs.DBN_ENV_NAMES`
+            (or an already built ``actlib`` env).
         n_transitions: number of transitions ``N`` (> 0).
         seed: integer seed; the same seed and arguments give identical arrays.
         policy: ``"uniform"`` (uniform over all actions, a0 included), a sequence of ``|A|``
@@ -59,7 +60,8 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
         **env_kwargs: passed to the environment's constructor (e.g. ``noise_std=0.1``).
 
     Returns:
-        :class:`actlib.data.Transitions` with ``obs``/``next_obs`` ``uint8 [N, H, W, C]``,
+        :class:`actlib.data.Transitions` with ``obs``/``next_obs`` ``uint8 [N, H, W, C]``
+        (``float32 [N, 16]`` for the toy DBN domains: the observation space's dtype and shape),
         ``action`` ``int32 [N]``, ``state``/``next_state`` ``float32 [N, K]``, ``reward``
         ``float32 [N]`` and ``done`` ``bool [N]`` (termination, not truncation).
     """
@@ -80,8 +82,9 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
 
     n_envs = -(-n // length)
     shape = env.observation_space.shape
-    obs_all = np.empty((n_envs, length, *shape), np.uint8)
-    next_all = np.empty((n_envs, length, *shape), np.uint8)
+    dtype = env.observation_space.dtype  # uint8 images; float32 for the toy DBN domains
+    obs_all = np.empty((n_envs, length, *shape), dtype)
+    next_all = np.empty((n_envs, length, *shape), dtype)
     state_all = np.empty((n_envs, length, env.n_factors), np.float32)
     next_state_all = np.empty_like(state_all)
     action_all = np.empty((n_envs, length), np.int32)
