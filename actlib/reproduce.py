@@ -1,5 +1,11 @@
 """Regenerate the cached results of a chapter: ``python -m actlib.reproduce ch3 --mode full``.
 
+Chapters: ``ch3`` (§3.3: every method on Grid2D, FourRooms, Taxi, DoorKey) and ``ch4`` (§4.6:
+on the five toy DBN domains, ACF pretraining plus the six adapter variants of Tables 4.1-4.2 in
+one cell per domain, then the baselines GCL, Markov, DMS, VAE; ``--domains taxi doorkey`` runs
+the Nash-ACF adapters of Table 4.3 on ACF pretrained as in Chapter 3). ``--methods`` filters the
+method names (``nash`` is the Nash-ACF cell).
+
 Each experiment cell is written to ``data/results/<name>.json`` (with provenance) as soon as it
 finishes, so an interrupted run loses at most the cell in progress. A rerun skips every cell whose
 stored config hash matches the cell's current config (``--force`` reruns them), which makes long
@@ -17,7 +23,9 @@ from collections.abc import Iterable
 from actlib.config import MODES, check_mode
 from actlib.results import ResultIntegrityError, load_result, provenance, save_result
 
-CHAPTERS = ("ch3",)
+CHAPTERS = ("ch3", "ch4")
+#: Baselines of §4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
+CH4_BASELINES = ("gcl", "markov", "dms", "vae")
 
 
 def _ch3_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
@@ -26,6 +34,43 @@ def _ch3_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] 
     for domain in domains or DOMAINS:
         for method in methods or METHODS:
             yield make_cell(domain, method, mode=mode)
+
+
+def _ch4_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
+    from actlib.experiments.factorization import DOMAINS, TOY_DBN_DOMAINS, make_cell
+    from actlib.experiments.nash import make_nash_cell
+
+    wanted = tuple(methods or ("nash", *CH4_BASELINES))
+    chosen = tuple(domains or TOY_DBN_DOMAINS)
+    if "nash" in wanted:  # the Nash-ACF cells first: they give ACF and every adapter variant
+        for domain in chosen:
+            # Table 4.3 (a Chapter 3 domain): the A+T adapter only.
+            variants = ("nash_at",) if domain in DOMAINS else None
+            yield make_nash_cell(domain, mode=mode, variants=variants)
+    for domain in chosen:
+        if domain in DOMAINS:
+            continue
+        for method in wanted:
+            if method != "nash":
+                yield make_cell(domain, method, mode=mode)
+
+
+def _run_any(cell, progress: bool):
+    from actlib.experiments.nash import NashCell, run_nash_cell
+
+    if isinstance(cell, NashCell):
+        return run_nash_cell(cell, progress=progress)
+    from actlib.experiments.factorization import run_cell
+
+    return run_cell(cell, progress=progress)
+
+
+def _summary_line(values) -> dict:
+    if "variants" in values:
+        return {name: round(block["summary"]["diag"][0], 3)
+                for name, block in (("acf", values["acf"]), *values["variants"].items())}
+    summary = values.get("summary_corrected", values["summary"])
+    return {k: round(v[0], 3) for k, v in summary.items()}
 
 
 def _is_done(name: str, config_hash: str) -> bool:
@@ -45,25 +90,23 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     if chapter not in CHAPTERS:
         raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS}")
     mode = check_mode(mode)
-    from actlib.experiments.factorization import run_cell
-
     written = []
-    cells = list(_ch3_cells(mode, domains, methods))
+    cells = list((_ch3_cells if chapter == "ch3" else _ch4_cells)(mode, domains, methods))
     started = time.perf_counter()
     for index, cell in enumerate(cells, 1):
         name = cell.name if mode == "full" else f"{cell.name}_quick"
         if not force and _is_done(name, cell.config_hash):
             print(f"[{index}/{len(cells)}] {name}: up to date, skipped")
             continue
-        print(f"[{index}/{len(cells)}] {name}: running {len(cell.seeds)} seed(s), {cell.steps} steps")
+        steps = getattr(cell, "steps", None) or cell.pretrain.steps
+        print(f"[{index}/{len(cells)}] {name}: running {len(cell.seeds)} seed(s), {steps} steps")
         origin = provenance()
-        values = run_cell(cell, progress=progress)
+        values = _run_any(cell, progress)
         config = {**cell.as_config(), "config_hash": cell.config_hash, "mode": mode}
         save_result(name, values, config=config, seeds=cell.seeds,
                     wall_time_s=values["timing_s"]["total"],
                     command=f"python -m actlib.reproduce {chapter} --mode {mode}", origin=origin)
-        summary = {k: round(v[0], 3) for k, v in values["summary"].items()}
-        print(f"    done in {values['timing_s']['total']:.0f} s: {json.dumps(summary)}")
+        print(f"    done in {values['timing_s']['total']:.0f} s: {json.dumps(_summary_line(values))}")
         written.append(name)
     print(f"{chapter} ({mode}): {len(written)} cell(s) run, {len(cells) - len(written)} up to date, "
           f"{time.perf_counter() - started:.0f} s")

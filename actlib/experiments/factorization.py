@@ -9,6 +9,9 @@ encodes the evaluation set, and scores each seed's latents as in §3.3:
   Hungarian-aligned; its mean diagonal, the Chapter 3 off-diagonal score and the max
   off-diagonal (Table 3.2);
 * modularity and compactness of the same matrix (Table 3.1).
+
+The same cells run Chapter 4's baselines on the toy DBN domains (:data:`TOY_DBN_DOMAINS`), scored
+with the baseline-corrected R² of Eq. 4.32 as well (:func:`score_latents` with ``baseline=``).
 """
 
 from __future__ import annotations
@@ -23,11 +26,20 @@ import numpy as np
 from actlib.config import Mode, by_mode, check_mode
 from actlib.data import config_hash
 
-__all__ = ["DOMAINS", "METHODS", "FactorizationCell", "TrainedCell", "make_cell", "train_cell",
-           "score_cell", "run_cell", "summarise"]
+__all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "FactorizationCell", "TrainedCell", "make_cell",
+           "train_cell", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of"]
 
 #: Domains of §3.3 and their number of ground-truth factors K (also the latent size).
 DOMAINS: dict[str, int] = {"grid2d": 2, "fourrooms": 3, "taxi": 6, "doorkey": 7}
+#: The toy DBN domains of §4.6.2 (:mod:`actlib.envs.toy_dbn`), K = 4 each.
+TOY_DBN_DOMAINS: dict[str, int] = {f"dbn_{name}": 4 for name in (
+    "diagonal", "lower_triangular", "coupled_actions", "dense_dag", "two_cycle")}
+_ALL_DOMAINS: dict[str, int] = {**DOMAINS, **TOY_DBN_DOMAINS}
+
+
+def chapter_of(domain: str) -> str:
+    """``"ch4"`` for the toy DBN domains, ``"ch3"`` otherwise (the prefix of result names)."""
+    return "ch4" if domain in TOY_DBN_DOMAINS else "ch3"
 
 
 def _acf(n_factors: int, n_actions: int, obs_shape, *, input_mean=None, **kwargs):
@@ -87,8 +99,8 @@ class FactorizationCell:
     data_seed: int = 0
 
     def __post_init__(self):
-        if self.domain not in DOMAINS:
-            raise KeyError(f"unknown domain {self.domain!r}; known: {sorted(DOMAINS)}")
+        if self.domain not in _ALL_DOMAINS:
+            raise KeyError(f"unknown domain {self.domain!r}; known: {sorted(_ALL_DOMAINS)}")
         if self.method not in METHODS:
             raise KeyError(f"unknown method {self.method!r}; known: {sorted(METHODS)}")
         if not self.seeds:
@@ -96,8 +108,8 @@ class FactorizationCell:
 
     @property
     def name(self) -> str:
-        """Result name: ``ch3_<domain>_<method>``."""
-        return f"ch3_{self.domain}_{self.method}"
+        """Result name: ``ch3_<domain>_<method>`` (``ch4_`` for the toy DBN domains)."""
+        return f"{chapter_of(self.domain)}_{self.domain}_{self.method}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
@@ -119,16 +131,19 @@ def make_cell(domain: str, method: str, *, mode: Mode | None = None, seeds: Sequ
     """The cell for ``domain`` x ``method`` at the budget of ``mode`` (default: the current mode).
 
     Quick mode: 20k training transitions, 3k training steps, one seed. Full mode: 100k transitions,
-    20k steps, the thesis's five seeds.
+    20k steps, the thesis's five seeds; on the toy DBN domains (16-d observations, K = 4) full mode
+    uses 50k transitions and 5k steps (ACF on ``dbn_diagonal`` measured raw diag 0.396 after 3k
+    steps and 0.356 after 10k: more steps did not help there, see Chapter 4).
     """
     from actlib.config import seeds as mode_seeds
 
     current = check_mode(mode) if mode is not None else None
+    toy = domain in TOY_DBN_DOMAINS
     budget = {
         "seeds": tuple(seeds) if seeds is not None else mode_seeds(current=current),
-        "n_train": by_mode(20_000, 100_000, current=current),
+        "n_train": by_mode(20_000, 50_000 if toy else 100_000, current=current),
         "n_eval": 5_000,
-        "steps": by_mode(3_000, 20_000, current=current),
+        "steps": by_mode(3_000, 5_000 if toy else 20_000, current=current),
         "method_config": tuple(sorted(_METHOD_DEFAULTS.get(method, {}).items())),
     }
     budget.update(overrides)
@@ -151,6 +166,7 @@ class TrainedCell(NamedTuple):
     losses: np.ndarray   # [seeds, steps]
     collect_s: float
     train_s: float
+    train_subset: Any = None  # Transitions: a random subset of the training data, if kept
 
     def seed_params(self, index: int):
         """Parameters of the ``index``-th seed."""
@@ -164,8 +180,12 @@ class TrainedCell(NamedTuple):
                                              self.evaluation.obs if obs is None else obs))
 
 
-def train_cell(cell: FactorizationCell, *, progress: bool = True) -> TrainedCell:
-    """Collect the cell's data and train all its seeds at once."""
+def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0) -> TrainedCell:
+    """Collect the cell's data and train all its seeds at once.
+
+    ``keep_train``: keep this many training transitions (a random subset drawn with
+    ``data_seed``) in :attr:`TrainedCell.train_subset`, e.g. for Nash-ACF's second phase.
+    """
     from actlib.envs import collect
     from actlib.train import fit
 
@@ -176,41 +196,70 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True) -> TrainedCell
     collect_s = time.perf_counter() - start
     from actlib.methods.acf import observation_mean
 
-    method = METHODS[cell.method](DOMAINS[cell.domain], n_actions, train.obs.shape[1:],
+    method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], n_actions, train.obs.shape[1:],
                                   input_mean=observation_mean(train.obs), **dict(cell.method_config))
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
     result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,
                  seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
                  desc=f"{cell.method} on {cell.domain}")
+    subset = None
+    if keep_train:
+        chosen = np.random.default_rng(cell.data_seed).permutation(len(train))[:keep_train]
+        subset = train.take(np.sort(chosen))
     return TrainedCell(cell, method, result.params, evaluation, result.losses, collect_s,
-                       result.wall_time_s)
+                       result.wall_time_s, subset)
 
 
-def score_cell(trained: TrainedCell) -> dict[str, Any]:
-    """Score every seed of a trained cell (§3.3); JSON-ready values, per seed and summarised."""
+def score_latents(z, states, *, seed: int, baseline=None) -> dict[str, Any]:
+    """Scores of one representation (§3.3, and Eq. 4.32 when ``baseline`` is given).
+
+    Args:
+        z: latents ``[N, K]``; states: ground-truth factors ``[N, K_s]``.
+        seed: seed of the R² regressor's split and initialisation.
+        baseline: optional ``b`` of :func:`actlib.metrics.baseline_r2` (``[K_s]``); adds a
+            ``"corrected"`` entry with the corrected matrix and its scores (d̄, ō, o_max of §4.6.1
+            are its ``diag``, ``off_mean``, ``off_max``).
+
+    Returns:
+        JSON-ready dict: the R² matrix, its aligned form and permutation, ``diag``, ``off_ch3``,
+        ``off_mean``, ``off_max``, modularity and compactness.
+    """
     from actlib.metrics import (
         compactness,
+        corrected_r2,
         factorization_scores,
         hungarian_align,
         modularity,
         r2_matrix,
     )
 
+    R = r2_matrix(z, states, seed=seed)
+    aligned, perm = hungarian_align(R)
+    entry = {"r2": R.tolist(), "r2_aligned": aligned.tolist(), "perm": [int(p) for p in perm],
+             **{k: float(v) for k, v in factorization_scores(R).items()},
+             "modularity": float(modularity(R)), "compactness": float(compactness(R))}
+    if baseline is not None:
+        corrected = corrected_r2(R, baseline=baseline)
+        entry["corrected"] = {"r2": corrected.tolist(),
+                              **{k: float(v) for k, v in factorization_scores(corrected).items()}}
+    return entry
+
+
+def score_cell(trained: TrainedCell, *, baseline=None) -> dict[str, Any]:
+    """Score every seed of a trained cell (§3.3); JSON-ready values, per seed and summarised.
+
+    With ``baseline`` (:func:`actlib.metrics.baseline_r2` of the evaluation states), each seed
+    also gets the corrected scores of Eq. 4.32 and the result a ``"summary_corrected"``.
+    """
     start = time.perf_counter()
     cell = trained.cell
     per_seed = []
     for index, seed in enumerate(cell.seeds):
-        R = r2_matrix(trained.encode(index), trained.evaluation.state, seed=seed)
-        aligned, perm = hungarian_align(R)
-        scores = factorization_scores(R)
-        per_seed.append({
-            "seed": int(seed), "r2": R.tolist(), "r2_aligned": aligned.tolist(),
-            "perm": [int(p) for p in perm], **{k: float(v) for k, v in scores.items()},
-            "modularity": float(modularity(R)), "compactness": float(compactness(R)),
-            "final_loss": float(np.mean(trained.losses[index, -100:])),
-        })
+        entry = score_latents(trained.encode(index), trained.evaluation.state, seed=seed, baseline=baseline)
+        per_seed.append({"seed": int(seed), **entry,
+                         "final_loss": float(np.mean(trained.losses[index, -100:]))})
     score_s = time.perf_counter() - start
-    return {
+    result = {
         "domain": cell.domain, "method": cell.method, "per_seed": per_seed,
         "summary": summarise(per_seed),
         "timing_s": {"collect": trained.collect_s, "train": trained.train_s, "score": score_s,
@@ -218,18 +267,34 @@ def score_cell(trained: TrainedCell) -> dict[str, Any]:
                      "transitions_per_s": cell.steps * cell.batch_size * len(cell.seeds) / trained.train_s,
                      "total": trained.collect_s + trained.train_s + score_s},
     }
+    if baseline is not None:
+        result["baseline_r2"] = [float(b) for b in baseline]
+        result["summary_corrected"] = summarise([row["corrected"] for row in per_seed],
+                                                keys=("diag", "off_mean", "off_max"))
+    return result
 
 
 def run_cell(cell: FactorizationCell, *, progress: bool = True) -> dict[str, Any]:
-    """Train and score ``cell`` (:func:`train_cell` then :func:`score_cell`)."""
-    return score_cell(train_cell(cell, progress=progress))
+    """Train and score ``cell`` (:func:`train_cell` then :func:`score_cell`).
+
+    Toy DBN cells (Chapter 4) are also scored with the corrected R² of Eq. 4.32.
+    """
+    trained = train_cell(cell, progress=progress)
+    baseline = None
+    if cell.domain in TOY_DBN_DOMAINS:
+        from actlib.metrics import baseline_r2
+
+        baseline = baseline_r2(trained.evaluation.state, seed=cell.data_seed)
+    return score_cell(trained, baseline=baseline)
 
 
-def summarise(per_seed: Sequence[dict[str, Any]]) -> dict[str, list[float]]:
-    """Mean and Student-t 95% CI half-width over seeds of each scalar score."""
+_SCORE_KEYS = ("diag", "off_ch3", "off_mean", "off_max", "modularity", "compactness")
+
+
+def summarise(per_seed: Sequence[dict[str, Any]], keys: Sequence[str] = _SCORE_KEYS) -> dict[str, list[float]]:
+    """Mean and Student-t 95% CI half-width over seeds of each scalar score in ``keys``."""
     from actlib.metrics import mean_ci95
 
-    keys = ("diag", "off_ch3", "off_mean", "off_max", "modularity", "compactness")
     out = {}
     for key in keys:
         mean, half = mean_ci95(np.array([row[key] for row in per_seed], dtype=float))

@@ -67,7 +67,8 @@ class NashACFConfig:
         n_actions: |A|, discrete actions; ``noop_action`` is a0.
         players: one of :data:`PLAYERS`.
         objective: one of :data:`OBJECTIVES`.
-        adapter_layers, adapter_hidden: coupling layers and conditioner width of the adapter.
+        adapter_layers, adapter_hidden: coupling layers and conditioner width of the adapter
+            (0: the invertible linear adapter alone, the measured best on the toy DBN domains).
         log_eps: added inside each log of Eq. 4.31 (guard at the disagreement point).
         hoyer_eps: added to ``||v||²`` in the Hoyer measure (``M(0) = 0``).
     """
@@ -77,7 +78,7 @@ class NashACFConfig:
     noop_action: int = 0
     players: str = "action+temporal"
     objective: str = "nash"
-    adapter_layers: int = 4
+    adapter_layers: int = 0
     adapter_hidden: int = 64
     log_eps: float = 1e-3
     hoyer_eps: float = 1e-12

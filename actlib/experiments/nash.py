@@ -1,0 +1,197 @@
+"""Chapter 4's Nash-ACF experiments (§4.6): pretrain ACF, bargain over an adapter, score both.
+
+A :class:`NashCell` pairs one ACF pretraining cell (:class:`~actlib.experiments.factorization.FactorizationCell`,
+method ``"acf"``) with the adapter phase of Algorithm 2 for one or more *variants*
+(:data:`VARIANTS`: Nash or weighted-sum objective, with action and temporal players, action only,
+or temporal only). :func:`run_nash_cell`
+
+1. trains ACF on the domain for every seed at once (phase 1);
+2. per seed, computes the frozen energies' cross-Hessians and score differences at
+   ``n_signal`` training transitions (:func:`actlib.methods.nash_acf.sparsity_signals`);
+3. per variant, trains a bijective adapter from the identity on those signals (phase 2);
+4. scores the ACF latents ("before") and every adapted representation ("after") on held-out data
+   with the corrected R² of Eq. 4.32 (d̄, ō, o_max of §4.6.1), and records the players' mean
+   Hoyer utilities before and after.
+
+All variants of a seed share the same pretrained ACF, so their differences are due to the
+adapter's objective alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from actlib.config import Mode, by_mode, check_mode
+from actlib.data import config_hash
+from actlib.experiments.factorization import (
+    FactorizationCell,
+    make_cell,
+    score_latents,
+    summarise,
+    train_cell,
+)
+
+__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell"]
+
+#: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
+VARIANTS: dict[str, tuple[str, str]] = {
+    "nash_at": ("nash", "action+temporal"),
+    "nash_a": ("nash", "action"),
+    "nash_t": ("nash", "temporal"),
+    "ws_at": ("weighted_sum", "action+temporal"),
+    "ws_a": ("weighted_sum", "action"),
+    "ws_t": ("weighted_sum", "temporal"),
+}
+_SUMMARY_KEYS = ("diag", "off_mean", "off_max")
+
+
+@dataclasses.dataclass(frozen=True)
+class NashCell:
+    """ACF pretraining plus the adapter phase of Algorithm 2 for some variants.
+
+    Attributes:
+        pretrain: the ACF cell of phase 1 (its domain, seeds, data and budget).
+        variants: keys of :data:`VARIANTS` to train.
+        adapter_steps, adapter_batch_size, adapter_learning_rate: phase 2 budget (AdamW).
+        adapter_layers, adapter_hidden: the coupling adapter's size (:class:`actlib.nn.CouplingAdapter`).
+            The default 0 is the invertible linear (LU) adapter: on ``dbn_lower_triangular``
+            (quick mode) it reached corrected d̄ 0.756 for Nash A+T in 10 s of adapter training,
+            while two coupling layers of width 32 reached 0.479 in 55 s.
+        n_signal: training transitions at which the frozen signals are computed.
+    """
+
+    pretrain: FactorizationCell
+    variants: tuple[str, ...] = tuple(VARIANTS)
+    adapter_steps: int = 2_000
+    adapter_batch_size: int = 256
+    adapter_learning_rate: float = 3e-3
+    adapter_layers: int = 0
+    adapter_hidden: int = 64
+    n_signal: int = 8_192
+
+    def __post_init__(self):
+        if self.pretrain.method != "acf":
+            raise ValueError(f"Nash-ACF pretrains with ACF; got a {self.pretrain.method!r} cell")
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown or not self.variants:
+            raise KeyError(f"unknown or missing variants {unknown}; known: {sorted(VARIANTS)}")
+        if self.n_signal > self.pretrain.n_train:
+            raise ValueError(f"n_signal ({self.n_signal}) exceeds the training set ({self.pretrain.n_train})")
+
+    @property
+    def domain(self) -> str:
+        return self.pretrain.domain
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return self.pretrain.seeds
+
+    @property
+    def name(self) -> str:
+        """Result name: ``ch4_<domain>_nash``."""
+        return f"ch4_{self.domain}_nash"
+
+    def as_config(self) -> dict[str, Any]:
+        config = dataclasses.asdict(self)
+        config["pretrain"] = self.pretrain.as_config()
+        config["variants"] = list(self.variants)
+        return config
+
+    @property
+    def config_hash(self) -> str:
+        return config_hash(self.as_config())
+
+
+def make_nash_cell(domain: str, *, mode: Mode | None = None, variants: Sequence[str] | None = None,
+                   seeds: Sequence[int] | None = None, pretrain_overrides: dict[str, Any] | None = None,
+                   **overrides) -> NashCell:
+    """The Nash-ACF cell of ``domain`` at the budget of ``mode`` (default: the current mode).
+
+    Phase 1 uses :func:`~actlib.experiments.factorization.make_cell` for ``(domain, "acf")``
+    (``pretrain_overrides`` change it); phase 2 runs 1,500 adapter steps in quick mode and 5,000
+    in full mode.
+    """
+    current = check_mode(mode) if mode is not None else None
+    pretrain = make_cell(domain, "acf", mode=current, seeds=seeds, **(pretrain_overrides or {}))
+    budget = {"adapter_steps": by_mode(1_500, 5_000, current=current)}
+    if variants is not None:
+        budget["variants"] = tuple(variants)
+    budget.update(overrides)
+    return NashCell(pretrain=pretrain, **budget)
+
+
+def _summaries(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"per_seed": rows, "summary": summarise([r["corrected"] for r in rows], keys=_SUMMARY_KEYS)}
+
+
+def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
+    """Run both phases of ``cell`` and score them (see the module docstring). JSON-ready."""
+    import jax
+
+    from actlib.methods.nash_acf import NashACFConfig, nash_acf, sparsity_signals
+    from actlib.metrics import baseline_r2
+    from actlib.train import fit
+
+    trained = train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
+    states = trained.evaluation.state
+    baseline = baseline_r2(states, seed=cell.pretrain.data_seed)
+    subset = trained.train_subset
+    n_factors = int(states.shape[1])
+    n_actions = int(trained.method.config.n_actions)
+
+    timing = {"collect": trained.collect_s, "pretrain": trained.train_s, "signals": 0.0, "adapter": 0.0,
+              "score": 0.0}
+    before_rows: list[dict[str, Any]] = []
+    after_rows: dict[str, list[dict[str, Any]]] = {v: [] for v in cell.variants}
+    for index, seed in enumerate(cell.seeds):
+        params = trained.seed_params(index)
+        start = time.perf_counter()
+        z = trained.encode(index, subset.obs)
+        z_next = trained.encode(index, subset.next_obs)
+        signals = sparsity_signals(trained.method.energy, params, z, subset.action, z_next,
+                                   n_actions=n_actions, noop_action=trained.method.config.noop_action)
+        jax.block_until_ready(signals.cross_hessian)
+        timing["signals"] += time.perf_counter() - start
+
+        start = time.perf_counter()
+        z_eval = trained.encode(index)
+        before = score_latents(z_eval, states, seed=seed, baseline=baseline)
+        timing["score"] += time.perf_counter() - start
+        before_rows.append({"seed": int(seed), **before})
+
+        for variant in cell.variants:
+            objective, players = VARIANTS[variant]
+            method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
+                                            adapter_layers=cell.adapter_layers,
+                                            adapter_hidden=cell.adapter_hidden))
+            start = time.perf_counter()
+            result = fit(method.loss, method.init, signals._asdict(), steps=cell.adapter_steps,
+                         batch_size=min(cell.adapter_batch_size, cell.n_signal), seed=seed,
+                         learning_rate=cell.adapter_learning_rate, progress=progress,
+                         desc=f"{variant} on {cell.domain} (seed {seed})")
+            timing["adapter"] += time.perf_counter() - start
+            start = time.perf_counter()
+            utilities_before = method.utilities(method.init(jax.random.key(0)), signals)
+            utilities_after = method.utilities(result.params, signals)
+            after = score_latents(np.asarray(method.adapt(result.params, z_eval)), states, seed=seed,
+                                  baseline=baseline)
+            timing["score"] += time.perf_counter() - start
+            after_rows[variant].append({
+                "seed": int(seed), **after,
+                "utilities_before": {k: np.asarray(v).tolist() for k, v in utilities_before.items()},
+                "utilities_after": {k: np.asarray(v).tolist() for k, v in utilities_after.items()},
+                "final_objective": float(-np.mean(result.losses[-100:])),
+            })
+    timing["total"] = sum(timing.values())
+    return {
+        "domain": cell.domain,
+        "baseline_r2": [float(b) for b in baseline],
+        "acf": _summaries(before_rows),
+        "variants": {v: _summaries(rows) for v, rows in after_rows.items()},
+        "timing_s": timing,
+    }
