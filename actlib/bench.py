@@ -9,6 +9,9 @@ compilation, reported separately). Figures, not assertions: tests never time any
   regressor, all 100 regressors trained together).
 * ACF training throughput (transitions/s) on the pixels of Grid2D, Taxi and DoorKey, with the
   quick-mode settings of Chapter 3 (batch 128, 32 InfoNCE candidates).
+* Nash-ACF (Chapter 4) on ``dbn_lower_triangular``: one adapter step (batch 256, the default
+  linear adapter and a 2-layer coupling adapter) relative to one ACF step on the same domain, and
+  the one-off cost of the frozen-energy signals (cross-Hessians and score differences).
 """
 
 from __future__ import annotations
@@ -103,16 +106,74 @@ def bench_acf(repeats: int, domain: str, steps: int = 200, batch: int = 128) -> 
                  input_mean=observation_mean(data.obs))
     arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
 
-    def run(n_steps):
-        return lambda: fit(method.loss, method.init, arrays, steps=n_steps, batch_size=batch,
-                           chunk_size=n_steps, progress=False).params
+    per_step = _per_step_seconds(lambda n: lambda: fit(method.loss, method.init, arrays, steps=n, batch_size=batch,
+                                                       chunk_size=n, progress=False).params, steps, repeats)
+    return {"steps_per_s": 1 / per_step, "transitions_per_s": batch / per_step}
 
+
+def _per_step_seconds(make_run: Callable[[int], Callable[[], object]], steps: int, repeats: int) -> float:
     # Each fit call compiles its own step; the difference of a 2S-step and an S-step run is the
     # time of S steps alone.
-    _, short = _median_time(run(steps), repeats)
-    _, long = _median_time(run(2 * steps), repeats)
-    per_step = max(long - short, 1e-9) / steps
-    return {"steps_per_s": 1 / per_step, "transitions_per_s": batch / per_step}
+    _, short = _median_time(make_run(steps), repeats)
+    _, long = _median_time(make_run(2 * steps), repeats)
+    return max(long - short, 1e-9) / steps
+
+
+def _step_seconds(loss_fn, init_fn, data, batch_size: int, repeats: int, iters: int = 50) -> float:
+    """Median seconds of one jitted training step (gradient + AdamW update) on a fixed minibatch,
+    excluding compilation: the same step that :func:`actlib.train.fit` scans over."""
+    import optax
+
+    from actlib.train import default_optimizer
+
+    optimizer = default_optimizer()
+    batch = jax.tree_util.tree_map(lambda x: jnp.asarray(x[:batch_size]), data)
+    params = init_fn(jax.random.key(0))
+    state = optimizer.init(params)
+
+    @jax.jit
+    def step(params, state, key):
+        (_, _), grads = jax.value_and_grad(lambda p: loss_fn(p, batch, key), has_aux=True)(params)
+        updates, state = optimizer.update(grads, state, params)
+        return optax.apply_updates(params, updates), state
+
+    def run():
+        p, s_ = params, state
+        for i in range(iters):
+            p, s_ = step(p, s_, jax.random.key(i))
+        return jax.block_until_ready(p)
+
+    _, median = _median_time(run, repeats)
+    return median / iters
+
+
+def bench_nash(repeats: int, domain: str = "dbn_lower_triangular") -> dict[str, float]:
+    from actlib.envs import collect
+    from actlib.experiments.factorization import TOY_DBN_DOMAINS, make_cell
+    from actlib.methods.acf import ACFConfig, acf, observation_mean
+    from actlib.methods.nash_acf import NashACFConfig, nash_acf, sparsity_signals
+
+    data = collect(domain, 8_192, seed=0)
+    n_actions = int(data.action.max()) + 1
+    cell = make_cell(domain, "acf", mode="quick")
+    pretrain = acf(ACFConfig(n_factors=TOY_DBN_DOMAINS[domain], n_actions=n_actions, **dict(cell.method_config)),
+                   data.obs.shape[1:], input_mean=observation_mean(data.obs))
+    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
+    figures = {"acf_step_s": _step_seconds(pretrain.loss, pretrain.init, arrays, 128, repeats)}
+    params = pretrain.init(jax.random.key(0))
+    z, z_next = pretrain.encode(params, data.obs), pretrain.encode(params, data.next_obs)
+
+    def signals():
+        out = sparsity_signals(pretrain.energy, params, z, data.action, z_next, n_actions=n_actions)
+        return jax.block_until_ready(out.cross_hessian)
+
+    _, signals_s = _median_time(signals, repeats)
+    figures["signals_per_transition_s"] = signals_s / len(data)
+    signal_arrays = sparsity_signals(pretrain.energy, params, z, data.action, z_next, n_actions=n_actions)._asdict()
+    for layers in (0, 2):
+        method = nash_acf(NashACFConfig(TOY_DBN_DOMAINS[domain], n_actions, adapter_layers=layers, adapter_hidden=32))
+        figures[f"adapter{layers}_step_s"] = _step_seconds(method.loss, method.init, signal_arrays, 256, repeats)
+    return figures
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     fit_figures = bench_fit(args.repeats)
     r2_figures = bench_r2(args.repeats)
     acf_figures = {domain: bench_acf(args.repeats, domain) for domain in ("grid2d", "taxi", "doorkey")}
+    nash = bench_nash(args.repeats)
     rows = [
         ("fit: 64-256-256-10 MLP, batch 256, AdamW", f"{fit_figures['fit_steps_per_s']:,.0f} steps/s"),
         ("fit: samples per second", f"{fit_figures['fit_samples_per_s']:,.0f} samples/s"),
@@ -136,6 +198,13 @@ def main(argv: list[str] | None = None) -> int:
     ] + [
         (f"ACF on {domain} pixels (batch 128)", f"{figures['transitions_per_s']:,.0f} transitions/s")
         for domain, figures in acf_figures.items()
+    ] + [
+        ("ACF step on dbn_lower_triangular (batch 128)", f"{nash['acf_step_s'] * 1e3:.2f} ms"),
+        ("Nash-ACF linear adapter step (batch 256)", f"{nash['adapter0_step_s'] * 1e3:.2f} ms"),
+        ("  relative to one ACF step", f"{nash['adapter0_step_s'] / nash['acf_step_s']:.2f}x"),
+        ("Nash-ACF 2-layer coupling adapter step", f"{nash['adapter2_step_s'] * 1e3:.2f} ms"),
+        ("  relative to one ACF step", f"{nash['adapter2_step_s'] / nash['acf_step_s']:.2f}x"),
+        ("frozen-energy signals, per transition (once)", f"{nash['signals_per_transition_s'] * 1e6:.1f} us"),
     ]
     width = max(len(name) for name, _ in rows)
     print(f"median of {args.repeats} runs after a warm-up; load average {os.getloadavg()[0]:.1f}\n")

@@ -61,3 +61,60 @@ def test_reproduce_resumes_and_reruns_on_config_change(monkeypatch, tmp_path):
     assert len(calls) == 2
     with pytest.raises(KeyError, match="unknown chapter"):
         reproduce.run("ch9", mode="quick")
+
+
+def _tiny_nash(**overrides):
+    from actlib.experiments import nash
+
+    settings = dict(mode="quick", variants=("nash_at", "ws_t"), n_signal=256, adapter_steps=10,
+                    adapter_batch_size=64,
+                    pretrain_overrides=dict(n_train=400, n_eval=300, steps=20, batch_size=32))
+    settings.update(overrides)
+    return nash.make_nash_cell("dbn_diagonal", **settings)
+
+
+def test_toy_dbn_cells_belong_to_chapter_4_and_add_the_corrected_scores():
+    cell = factorization.make_cell("dbn_diagonal", "gcl", mode="quick", n_train=400, n_eval=300, steps=20,
+                                   batch_size=32)
+    assert cell.name == "ch4_dbn_diagonal_gcl"
+    values = factorization.run_cell(cell, progress=False)
+    row = values["per_seed"][0]
+    assert set(row["corrected"]) >= {"r2", "diag", "off_mean", "off_max"}
+    # Eq. 4.32 never raises an entry: corrected <= raw wherever the baseline is >= 0.
+    assert all(c <= r + 1e-12 for cr, rr in zip(row["corrected"]["r2"], row["r2"]) for c, r in zip(cr, rr))
+    assert len(values["baseline_r2"]) == 4 and set(values["summary_corrected"]) == {"diag", "off_mean", "off_max"}
+
+
+def test_nash_cell_trains_every_variant_on_one_pretraining():
+    from actlib.experiments import nash
+
+    values = nash.run_nash_cell(_tiny_nash(), progress=False)
+    assert set(values["variants"]) == {"nash_at", "ws_t"}
+    for block in (values["acf"], *values["variants"].values()):
+        row = block["per_seed"][0]
+        assert row["seed"] == 0 and 0.0 <= row["corrected"]["diag"] <= 1.0
+        assert block["summary"]["diag"][0] == pytest.approx(row["corrected"]["diag"])
+    row = values["variants"]["nash_at"]["per_seed"][0]
+    assert set(row["utilities_before"]) == {"action", "row", "col"}
+    assert all(0.0 <= u <= 8.0 for u in row["utilities_after"]["action"])     # |A| - 1 = 8 actions
+    json.dumps(values)
+
+
+def test_nash_cell_rejects_bad_settings():
+    from actlib.experiments import nash
+
+    with pytest.raises(KeyError, match="unknown or missing variants"):
+        _tiny_nash(variants=("nash_everything",))
+    with pytest.raises(ValueError, match="n_signal"):
+        _tiny_nash(n_signal=10_000)
+    with pytest.raises(ValueError, match="pretrains with ACF"):
+        nash.NashCell(pretrain=factorization.make_cell("dbn_diagonal", "gcl", mode="quick"))
+
+
+def test_chapter_4_cells_put_the_nash_cells_first_and_table_4_3_uses_the_full_adapter_only():
+    cells = list(reproduce._ch4_cells("quick", None, None))
+    names = [c.name for c in cells]
+    assert names[:5] == [f"ch4_{d}_nash" for d in factorization.TOY_DBN_DOMAINS]
+    assert len(names) == 5 * (1 + len(reproduce.CH4_BASELINES))
+    taxi = list(reproduce._ch4_cells("quick", ["taxi"], None))
+    assert [c.name for c in taxi] == ["ch4_taxi_nash"] and taxi[0].variants == ("nash_at",)
