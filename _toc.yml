@@ -13,6 +13,7 @@ parts:
       - file: chapters/ch01_introduction
       - file: chapters/ch02_background
       - file: chapters/ch03_acf
+      - file: chapters/ch04_nash_acf
   - caption: Back matter
     chapters:
       - file: book/bibliography
