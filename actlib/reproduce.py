@@ -1,6 +1,7 @@
 """Regenerate the cached results of a chapter: ``python -m actlib.reproduce ch3 --mode full``.
 
-Chapters: ``ch3`` (§3.3: every method on Grid2D, FourRooms, Taxi, DoorKey) and ``ch4`` (§4.6:
+Chapters: ``ch3`` (§3.3: every method on Grid2D, FourRooms, Taxi, DoorKey, and the ACF
+ablations of Table 3.3 on DoorKey) and ``ch4`` (§4.6:
 on the five toy DBN domains, ACF pretraining plus the six adapter variants of Tables 4.1-4.2 in
 one cell per domain, then the baselines GCL, Markov, DMS, VAE; ``--domains taxi doorkey`` runs
 the Nash-ACF adapters of Table 4.3 on ACF pretrained as in Chapter 3). ``--methods`` filters the
@@ -29,11 +30,15 @@ CH4_BASELINES = ("gcl", "markov", "dms", "vae")
 
 
 def _ch3_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
-    from actlib.experiments.factorization import DOMAINS, METHODS, make_cell
+    from actlib.experiments.factorization import ACF_ABLATIONS, DOMAINS, METHODS, make_cell
 
     for domain in domains or DOMAINS:
         for method in methods or METHODS:
             yield make_cell(domain, method, mode=mode)
+    # Table 3.3: the ACF ablations on DoorKey.
+    if "doorkey" in (domains or DOMAINS) and "acf" in (methods or METHODS):
+        for ablation in ACF_ABLATIONS:
+            yield make_cell("doorkey", "acf", mode=mode, ablation=ablation)
 
 
 def _ch4_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):

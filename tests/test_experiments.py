@@ -118,3 +118,22 @@ def test_chapter_4_cells_put_the_nash_cells_first_and_table_4_3_uses_the_full_ad
     assert len(names) == 5 * (1 + len(reproduce.CH4_BASELINES))
     taxi = list(reproduce._ch4_cells("quick", ["taxi"], None))
     assert [c.name for c in taxi] == ["ch4_taxi_nash"] and taxi[0].variants == ("nash_at",)
+
+
+def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3():
+    from actlib.experiments import thesis_numbers
+
+    full = factorization.make_cell("doorkey", "acf", mode="full")
+    assert "ablation" not in full.as_config()            # plain cells keep their pre-ablation hashes
+    seen = {full.config_hash}
+    for ablation, settings in factorization.ACF_ABLATIONS.items():
+        cell = factorization.make_cell("doorkey", "acf", mode="full", ablation=ablation)
+        assert cell.name == f"ch3_doorkey_acf_{ablation}"
+        assert all(dict(cell.method_config)[k] == v for k, v in settings.items())
+        seen.add(cell.config_hash)
+    assert len(seen) == 1 + len(factorization.ACF_ABLATIONS)
+    assert set(thesis_numbers.TABLE_3_3) == {"full", *factorization.ACF_ABLATIONS}
+    with pytest.raises(KeyError, match="unknown ablation"):
+        factorization.make_cell("doorkey", "acf", ablation="no_everything")
+    names = [c.name for c in reproduce._ch3_cells("full", ["doorkey"], ["acf"])]
+    assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]

@@ -26,7 +26,7 @@ import numpy as np
 from actlib.config import Mode, by_mode, check_mode
 from actlib.data import config_hash
 
-__all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "FactorizationCell", "TrainedCell", "make_cell",
+__all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
            "train_cell", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of"]
 
 #: Domains of §3.3 and their number of ground-truth factors K (also the latent size).
@@ -85,6 +85,8 @@ class FactorizationCell:
         steps, batch_size, learning_rate: optimisation budget.
         method_config: extra settings of the method's ``Config`` (as sorted key-value pairs).
         data_seed: seed of the data collection (evaluation data use ``data_seed + 1``).
+        ablation: name of an ACF ablation of Table 3.3 (a key of :data:`ACF_ABLATIONS`, whose
+            settings are in ``method_config``), or ``""`` for none.
     """
 
     domain: str
@@ -97,6 +99,7 @@ class FactorizationCell:
     learning_rate: float = 1e-3
     method_config: tuple[tuple[str, Any], ...] = ()
     data_seed: int = 0
+    ablation: str = ""
 
     def __post_init__(self):
         if self.domain not in _ALL_DOMAINS:
@@ -105,16 +108,22 @@ class FactorizationCell:
             raise KeyError(f"unknown method {self.method!r}; known: {sorted(METHODS)}")
         if not self.seeds:
             raise ValueError("a cell needs at least one seed")
+        if self.ablation and (self.method != "acf" or self.ablation not in ACF_ABLATIONS):
+            raise KeyError(f"unknown ablation {self.ablation!r} for method {self.method!r}; ACF ablations: "
+                           f"{sorted(ACF_ABLATIONS)}")
 
     @property
     def name(self) -> str:
-        """Result name: ``ch3_<domain>_<method>`` (``ch4_`` for the toy DBN domains)."""
-        return f"{chapter_of(self.domain)}_{self.domain}_{self.method}"
+        """Result name: ``ch3_<domain>_<method>[_<ablation>]`` (``ch4_`` for the toy DBN domains)."""
+        suffix = f"_{self.ablation}" if self.ablation else ""
+        return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["seeds"] = list(self.seeds)
         config["method_config"] = dict(self.method_config)
+        if not self.ablation:
+            del config["ablation"]  # cells without an ablation keep the hashes they had before it existed
         return config
 
     @property
@@ -122,12 +131,23 @@ class FactorizationCell:
         return config_hash(self.as_config())
 
 
+#: The ACF ablations of Table 3.3 (§3.3.1): name -> ACFConfig settings changed from the full method.
+#: "factored_markov" keeps ACF's factored energies but trains them with the forward and inverse
+#: losses of Markov state abstractions only (no ratio classifiers, no policy head or correction).
+ACF_ABLATIONS: dict[str, dict[str, Any]] = {
+    "factored_markov": {"lambda_align": 0.0, "lambda_pi": 0.0, "policy_correction": False},
+    "no_forward": {"lambda_fwd": 0.0},
+    "no_inverse": {"lambda_inv": 0.0},
+    "no_policy": {"policy_correction": False, "lambda_pi": 0.0},
+    "no_ratio": {"lambda_align": 0.0},
+}
+
 #: Settings that differ from a method's defaults, per method (shared by all domains).
 _METHOD_DEFAULTS: dict[str, dict[str, Any]] = {"acf": {"n_negatives": 32}}
 
 
 def make_cell(domain: str, method: str, *, mode: Mode | None = None, seeds: Sequence[int] | None = None,
-              **overrides) -> FactorizationCell:
+              ablation: str = "", **overrides) -> FactorizationCell:
     """The cell for ``domain`` x ``method`` at the budget of ``mode`` (default: the current mode).
 
     Quick mode: 20k training transitions, 3k training steps, one seed. Full mode: 100k transitions,
@@ -144,7 +164,9 @@ def make_cell(domain: str, method: str, *, mode: Mode | None = None, seeds: Sequ
         "n_train": by_mode(20_000, 50_000 if toy else 100_000, current=current),
         "n_eval": 5_000,
         "steps": by_mode(3_000, 5_000 if toy else 20_000, current=current),
-        "method_config": tuple(sorted(_METHOD_DEFAULTS.get(method, {}).items())),
+        "method_config": tuple(sorted({**_METHOD_DEFAULTS.get(method, {}),
+                                       **ACF_ABLATIONS.get(ablation, {})}.items())),
+        "ablation": ablation,
     }
     budget.update(overrides)
     if isinstance(budget["method_config"], dict):

@@ -58,6 +58,17 @@ TABLE_3_1: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
                "taxi": {"modularity": (0.38, 0.03), "compactness": (0.33, 0.02)}},
 }
 
+#: Table 3.3 (Ablation on Minigrid-DoorKey, 5 seeds): ablation -> metric -> (mean, 95% CI).
+#: Keys follow :data:`actlib.experiments.factorization.ACF_ABLATIONS`, plus ``"full"`` for ACF.
+TABLE_3_3: dict[str, dict[str, tuple[float, float]]] = {
+    "full": {"diag": (0.5650, 0.0423), "off_max": (0.2499, 0.0213)},
+    "factored_markov": {"diag": (0.4861, 0.0491), "off_max": (0.2635, 0.0339)},
+    "no_forward": {"diag": (0.1987, 0.0588), "off_max": (0.1028, 0.0340)},
+    "no_inverse": {"diag": (0.5294, 0.0274), "off_max": (0.1918, 0.0280)},
+    "no_policy": {"diag": (0.4630, 0.0694), "off_max": (0.2301, 0.0543)},
+    "no_ratio": {"diag": (0.5083, 0.0767), "off_max": (0.2353, 0.0352)},
+}
+
 #: Table 4.1 (Aggregate results, nonlinear dynamics + nonlinear mixing): method -> metric ->
 #: (IQM, IQR) across the five toy DBN domains.  The baseline rows (gcl ... acf) are the IQM and
 #: IQR (:func:`actlib.metrics.iqm_iqr`) of Table 4.2's five domain means; the Nash-ACF and
