@@ -14,6 +14,9 @@ parts:
       - file: chapters/ch02_background
       - file: chapters/ch03_acf
       - file: chapters/ch04_nash_acf
+  - caption: Appendices
+    chapters:
+      - file: chapters/appA_nash_acf_proofs
   - caption: Back matter
     chapters:
       - file: book/bibliography

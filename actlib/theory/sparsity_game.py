@@ -37,20 +37,24 @@ from actlib.theory.rotation import pareto_mask
 
 __all__ = [
     "EntryClasses",
+    "LearnedGraphGame",
     "ParetoPatterns",
     "check_theorem",
     "composite_game",
     "enumerate_invertible_patterns",
     "enumerate_patterns",
     "is_G_preserving",
+    "learned_graph_game",
     "pareto_patterns",
     "preserving_entries",
     "row_floors",
     "row_local_fix",
+    "two_sided_support",
 ]
 
 _MAX_K = 5
 _MAX_K_PERMUTED = 4
+_MAX_GRAPH_BITS = 12  # learned_graph_game enumerates 2^(K d) learned graphs
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -444,3 +448,99 @@ def composite_game(G_a, G_z) -> dict:
         "pareto_patterns": S[mask],
         "row_game_only_patterns": S[row_mask & ~mask],
     }
+
+
+# ----------------------------------------------------------------------------- proof steps
+def two_sided_support(C_next, C_now, G_z) -> np.ndarray:
+    """Support of the learned cross-Hessian forced by the two-sided transform (Eq. 4.4, Eq. 4.17).
+
+    The learned cross-Hessian is ``J(z_{t+1})^T H J(z_t)`` (Eq. 4.4; Lachapelle et al. 2024a,
+    Eq. 22). Read on supports, learned latent ``m`` is a parent of learned latent ``j`` when latent
+    ``j`` mixes some factor ``i`` at ``t+1`` (``C_next[j, i]``), factor ``k`` is a parent of ``i``
+    (``G_z[i, k]``) and latent ``m`` mixes ``k`` at ``t`` (``C_now[m, k]``): the boolean product
+    ``C_next G_z C_now^T``. For generic values this is the support of the product; cancellations can
+    only make the real support smaller. "Directed identification" (Eq. 4.17) in this model means
+    ``two_sided_support(C_next, C_now, G_z) == G_z``.
+
+    Args:
+        C_next: ``[..., K, K]`` mixing pattern at ``t+1`` (row ``j``: the factors latent ``j`` mixes).
+        C_now: ``[..., K, K]`` mixing pattern at ``t`` (broadcast against ``C_next``).
+        G_z: ``[K, K]`` binary temporal pattern, ``G_z[i, k] = 1`` when ``k`` is a parent of ``i``.
+
+    Returns:
+        bool ``[..., K, K]``.
+    """
+    G_z = _as_binary(G_z, "G_z")
+    K = G_z.shape[0]
+    if G_z.shape != (K, K):
+        raise ValueError(f"G_z must be a square [K, K] binary matrix, got shape {G_z.shape}")
+    A = _as_support(C_next, K, "C_next", batch=True, diag=False).astype(np.int32)
+    B = _as_support(C_now, K, "C_now", batch=True, diag=False).astype(np.int32)
+    return (A @ G_z.astype(np.int32) @ np.swapaxes(B, -1, -2)) > 0
+
+
+class LearnedGraphGame(NamedTuple):
+    """The sparsity game of Def. 4.4.1 on pairs (pattern, learned graph), in the binary model.
+
+    Attributes:
+        patterns: bool ``[n, K, K]`` the strategy patterns (aligned with non-zero diagonal, or every
+            structurally invertible pattern with ``permutations=True``).
+        graphs: bool ``[m, K, d]`` every candidate learned graph ``G_hat`` (``m = 2^(K d)``).
+        feasible: bool ``[n, m]``: row ``j`` of ``G_hat`` contains the union of the rows ``G_i``
+            that pattern ``n`` mixes into latent ``j`` (Prop. A.1.5, Eq. 4.15).
+        losses: int ``[m, K]`` the row counts ``|G_hat_j|`` (player losses).
+        pareto: bool ``[n, m]`` feasible pairs whose loss vector is Pareto-minimal among all
+            feasible pairs.
+    """
+
+    patterns: np.ndarray
+    graphs: np.ndarray
+    feasible: np.ndarray
+    losses: np.ndarray
+    pareto: np.ndarray
+
+
+def learned_graph_game(G, *, permutations: bool = False) -> LearnedGraphGame:
+    """Enumerate the G-sparsity game over pairs ``(C, G_hat)`` (Def. 4.4.1, Prop. A.1.16).
+
+    A strategy is a mixing pattern ``C`` together with a learned graph ``G_hat``; it is feasible
+    when ``G_hat`` satisfies the row-wise support inclusion of Eq. 4.15 / Prop. A.1.5 for ``C``
+    (the imported Lemma A.1.3, taken as the feasibility rule) and, by Assumption A.1.1, every such
+    pair is realisable. Player ``j``'s loss is ``|G_hat_j|``. Unlike :func:`pareto_patterns`,
+    nothing is reduced to row floors first, so Lemma A.1.8, Prop. A.1.16 and Cor. A.1.17 can be
+    checked on the Pareto pairs directly (e.g. every Pareto ``G_hat`` equals ``G``).
+
+    Args:
+        G: ``[K, d]`` binary pattern with ``K d <= 12``.
+        permutations: if True, ``C`` ranges over every structurally invertible pattern (no
+            alignment), so Pareto graphs are row permutations of ``G``.
+
+    Returns:
+        :class:`LearnedGraphGame`.
+    """
+    G = _as_binary(G)
+    K, d = G.shape
+    if K * d > _MAX_GRAPH_BITS:
+        raise ValueError(
+            f"learned_graph_game enumerates 2^(K d) graphs and needs K d <= {_MAX_GRAPH_BITS}, "
+            f"got K = {K}, d = {d}"
+        )
+    S = enumerate_invertible_patterns(K) if permutations else enumerate_patterns(K)
+    weights = np.left_shift(1, np.arange(d, dtype=np.int64))
+    g_rows = (G.astype(np.int64) * weights).sum(axis=1)  # [K] bitmask of each G_i
+    union = np.bitwise_or.reduce(np.where(S, g_rows[None, None, :], 0), axis=-1)  # [n, K]
+    codes = np.arange(2 ** (K * d), dtype=np.int64)
+    rows = (codes[:, None] >> (d * np.arange(K))[None, :]) & ((1 << d) - 1)  # [m, K]
+    feasible = np.all((rows[None] & union[:, None]) == union[:, None], axis=-1)  # [n, m]
+    graphs = ((rows[:, :, None] >> np.arange(d)) & 1).astype(bool)  # [m, K, d]
+    losses = graphs.sum(axis=-1).astype(np.int64)
+    reachable = feasible.any(axis=0)
+    graph_pareto = np.zeros(codes.shape[0], dtype=bool)
+    graph_pareto[reachable] = pareto_mask(losses[reachable])
+    return LearnedGraphGame(
+        patterns=S,
+        graphs=graphs,
+        feasible=feasible,
+        losses=losses,
+        pareto=feasible & graph_pareto[None, :],
+    )
