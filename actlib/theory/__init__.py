@@ -65,10 +65,12 @@ from actlib.theory.sparsity_game import (
     enumerate_invertible_patterns,
     enumerate_patterns,
     is_G_preserving,
+    learned_graph_game,
     pareto_patterns,
     preserving_entries,
     row_floors,
     row_local_fix,
+    two_sided_support,
 )
 
 __all__ = [
@@ -111,6 +113,8 @@ __all__ = [
     "preserving_entries",
     "row_floors",
     "row_local_fix",
+    "two_sided_support",
+    "learned_graph_game",
     # bargaining
     "BargainingSolution",
     "demo_front",
