@@ -2,6 +2,7 @@
 NamedTuple of pure functions (``init``, ``encode``, ``loss``), optax-style:
 
 * ACF, Action Controllable Factorization (thesis Chapter 3, Algorithm 1): :func:`acf`;
+* Nash-ACF's adapter phase (thesis Chapter 4, Algorithm 2): :func:`nash_acf`;
 * baselines of §3.3: GCL (:func:`gcl`), Markov state abstractions (:func:`markov`),
   DMS (:func:`dms`) and a VAE (:func:`vae`).
 """
@@ -10,8 +11,10 @@ from actlib.methods.acf import ACF, ACFConfig, acf, acf_losses, observation_mean
 from actlib.methods.dms import DMS, DMSConfig, dms, dms_graphs
 from actlib.methods.gcl import GCL, GCLConfig, gcl
 from actlib.methods.markov import Markov, MarkovConfig, markov
+from actlib.methods.nash_acf import NashACF, NashACFConfig, nash_acf, sparsity_signals
 from actlib.methods.vae import VAE, VAEConfig, vae
 
 __all__ = ["ACF", "ACFConfig", "acf", "acf_losses", "observation_mean", "DMS", "DMSConfig", "dms",
-           "dms_graphs", "GCL", "GCLConfig", "gcl", "Markov", "MarkovConfig", "markov", "VAE",
+           "dms_graphs", "GCL", "GCLConfig", "gcl", "Markov", "MarkovConfig", "markov", "NashACF",
+           "NashACFConfig", "nash_acf", "sparsity_signals", "VAE",
            "VAEConfig", "vae"]
