@@ -106,6 +106,16 @@ def _check_actions(a, n: int, n_actions: int) -> np.ndarray:
     return a.astype(np.int32)
 
 
+def _check_transitions(z, a, z_next, n_actions):
+    """Validated ``(z [N, K], a int [N], z_next [N, K], n_actions)`` of a transition dataset."""
+    z = _check_latents("z", z)
+    z_next = _check_latents("z_next", z_next)
+    if z.shape != z_next.shape:
+        raise ValueError(f"z and z_next must have the same shape; got {z.shape} and {z_next.shape}")
+    n_actions = _positive_int("n_actions", n_actions)
+    return z, _check_actions(a, len(z), n_actions), z_next, n_actions
+
+
 def _check_mask(mask, n_latent: int) -> np.ndarray:
     m = np.asarray(mask)
     if m.shape != (n_latent, n_latent + 1):
@@ -362,12 +372,7 @@ def fit_transition(z, a, z_next, *, variant: str, n_actions: int, mask=None,
     from actlib.train import fit
 
     _check_variant(variant)
-    z = _check_latents("z", z)
-    z_next = _check_latents("z_next", z_next)
-    if z.shape != z_next.shape:
-        raise ValueError(f"z and z_next must have the same shape; got {z.shape} and {z_next.shape}")
-    n_actions = _positive_int("n_actions", n_actions)
-    a = _check_actions(a, len(z), n_actions)
+    z, a, z_next, n_actions = _check_transitions(z, a, z_next, n_actions)
     k = z.shape[1]
     if variant == "vanilla":
         if mask is not None:
@@ -569,12 +574,7 @@ def learn_structure(z, a, z_next, *, n_actions: int, steps: int = 2_000, batch_s
     """
     from actlib.train import fit
 
-    z = _check_latents("z", z)
-    z_next = _check_latents("z_next", z_next)
-    if z.shape != z_next.shape:
-        raise ValueError(f"z and z_next must have the same shape; got {z.shape} and {z_next.shape}")
-    n_actions = _positive_int("n_actions", n_actions)
-    a = _check_actions(a, len(z), n_actions)
+    z, a, z_next, n_actions = _check_transitions(z, a, z_next, n_actions)
     steps = _positive_int("steps", steps)
     batch_size = _positive_int("batch_size", batch_size)
     if batch_size > len(z):

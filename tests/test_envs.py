@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from actlib.data import Transitions
-from actlib.envs import ENV_NAMES, GYM_IDS, collect, make
+from actlib.envs import ALL_ENV_NAMES, ENV_NAMES, GYM_IDS, collect, make
 from actlib.envs import _minigrid as mg
 from actlib.envs.doorkey import NATIVE_ACTIONS
 from actlib.envs.grid2d import MOVES as GRID_MOVES
@@ -24,7 +24,7 @@ def test_registry_lists_every_env():
         assert gym.make(GYM_IDS[name]).unwrapped.__class__ is make(name).__class__
 
 
-@pytest.mark.parametrize("name", ENV_NAMES)
+@pytest.mark.parametrize("name", ALL_ENV_NAMES)
 def test_check_env_passes_without_warnings(name):
     env = gym.make(GYM_IDS[name], render_mode="rgb_array").unwrapped
     with warnings.catch_warnings(record=True) as caught:

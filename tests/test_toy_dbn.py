@@ -1,13 +1,11 @@
 """Tests of actlib.envs.toy_dbn: graphs, closed-form derivatives, dynamics, observations, API."""
 
-import warnings
 
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 from actlib.data import Transitions
 from actlib.envs import ALL_ENV_NAMES, DBN_ENV_NAMES, ENV_NAMES, GYM_IDS, collect, make
@@ -81,15 +79,6 @@ def test_graphs_and_parameters_are_the_documented_ones(name):
     np.testing.assert_array_equal(effects[0], 0)
     np.testing.assert_array_equal(effects[1::2], np.eye(units))
     np.testing.assert_array_equal(effects[2::2], -np.eye(units))
-
-
-@pytest.mark.parametrize("name", DBN_ENV_NAMES)
-def test_check_env_passes_without_warnings(name):
-    env = gym.make(GYM_IDS[name], render_mode="rgb_array").unwrapped
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env)
-    assert [str(w.message) for w in caught] == []
 
 
 def test_env_api_observations_and_render():

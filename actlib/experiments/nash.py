@@ -164,11 +164,14 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
         timing["score"] += time.perf_counter() - start
         before_rows.append({"seed": int(seed), **before})
 
+        utilities_before = None  # the players' utilities at the identity adapter: the same for every variant
         for variant in cell.variants:
             objective, players = VARIANTS[variant]
             method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
                                             adapter_layers=cell.adapter_layers,
                                             adapter_hidden=cell.adapter_hidden))
+            if utilities_before is None:
+                utilities_before = method.utilities(method.init(jax.random.key(0)), signals)
             start = time.perf_counter()
             result = fit(method.loss, method.init, signals._asdict(), steps=cell.adapter_steps,
                          batch_size=min(cell.adapter_batch_size, cell.n_signal), seed=seed,
@@ -176,7 +179,6 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
                          desc=f"{variant} on {cell.domain} (seed {seed})")
             timing["adapter"] += time.perf_counter() - start
             start = time.perf_counter()
-            utilities_before = method.utilities(method.init(jax.random.key(0)), signals)
             utilities_after = method.utilities(result.params, signals)
             after = score_latents(np.asarray(method.adapt(result.params, z_eval)), states, seed=seed,
                                   baseline=baseline)

@@ -46,6 +46,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from actlib.methods._batch import batch_field
 from actlib.nn import CouplingAdapter
 from actlib.theory.hoyer import hoyer_measure
 
@@ -259,12 +260,9 @@ def nash_acf(config: NashACFConfig) -> NashACF:
     def jacobian(phi, z):
         return jax.vmap(jax.jacfwd(lambda row: adapter.apply(phi, row)))(z)
 
-    def field(batch, name):
-        return batch[name] if isinstance(batch, dict) else getattr(batch, name)
-
     def utilities(phi, batch):
-        hessian, delta = pull_back(jacobian(phi, field(batch, "z")), jacobian(phi, field(batch, "z_next")),
-                                   field(batch, "cross_hessian"), field(batch, "score_difference"))
+        hessian, delta = pull_back(jacobian(phi, batch_field(batch, "z")), jacobian(phi, batch_field(batch, "z_next")),
+                                   batch_field(batch, "cross_hessian"), batch_field(batch, "score_difference"))
         return player_utilities(hessian, delta, eps=config.hoyer_eps)
 
     def loss(phi, batch, key):
