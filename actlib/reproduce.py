@@ -16,7 +16,10 @@ Each experiment cell is written to ``data/results/<name>.json`` (with provenance
 finishes, so an interrupted run loses at most the cell in progress. A rerun skips every cell whose
 stored config hash matches the cell's current config (``--force`` reruns them), which makes long
 full-mode runs resumable across sittings. ``--workers N`` runs N cells at once, each in its own
-single-threaded process (on 2 cores, 2 workers); results and the manifest are written under a lock.
+single-threaded process (on 2 cores, 2 workers). ``--backend ray`` sends the same cells to a Ray
+cluster instead (``--ray-address``, or a local one of ``--workers`` CPUs; ``pip install 'actlib[ray]'``).
+Either way the results come back to the driving process, which alone writes them and the manifest
+(under a lock, so concurrent runs cannot drop each other's entries).
 """
 
 from __future__ import annotations
@@ -124,11 +127,9 @@ def _result_name(cell, mode: str) -> str:
     return cell.name if mode == "full" else f"{cell.name}_quick"
 
 
-def _run_and_save(chapter: str, mode: str, cell, progress: bool) -> tuple[str, float, dict]:
-    """Run one cell and store its result; returns ``(name, seconds, summary line)``."""
+def _store(chapter: str, mode: str, cell, values: dict, origin: dict) -> tuple[str, float, dict]:
+    """Write one finished cell's result (in this process); returns ``(name, seconds, summary)``."""
     name = _result_name(cell, mode)
-    origin = provenance()
-    values = _run_any(chapter, cell, progress)
     config = {**cell.as_config(), "config_hash": cell.config_hash, "mode": mode}
     save_result(name, values, config=config, seeds=cell.seeds,
                 wall_time_s=values["timing_s"]["total"],
@@ -136,41 +137,118 @@ def _run_and_save(chapter: str, mode: str, cell, progress: bool) -> tuple[str, f
     return name, float(values["timing_s"]["total"]), _summary_line(values)
 
 
-def _worker_cell(chapter: str, module: str | None, mode: str, domains, methods,
-                 name: str) -> tuple[str, float, dict]:
-    """In a worker process: rebuild the chapter's cells, run the one called ``name``."""
+def compute_cell(chapter: str, module: str | None, mode: str, domains, methods, name: str) -> dict:
+    """Rebuild ``chapter``'s cells and run the one whose result is called ``name``; return its values.
+
+    This is what a worker runs, wherever it is (a local process or a Ray task on another machine):
+    it needs only the installed library, and writes nothing. ``module`` overrides the chapter's
+    experiment module (``CHAPTER_MODULES``), so that a worker imports the same code as the driver.
+    """
     if module is not None:
         CHAPTER_MODULES[chapter] = module
     cell = next(c for c in _cells(chapter, mode, domains, methods) if _result_name(c, mode) == name)
-    return _run_and_save(chapter, mode, cell, progress=False)
+    return _run_any(chapter, cell, progress=False)
+
+
+def _single_threaded_xla_flags() -> str:
+    return " ".join(filter(None, (os.environ.get("XLA_FLAGS"), "--xla_cpu_multi_thread_eigen=false",
+                                  "intra_op_parallelism_threads=1")))
 
 
 def _single_threaded_worker() -> None:
     # Read by XLA when the worker's first computation initialises the CPU backend.
-    os.environ["XLA_FLAGS"] = " ".join(filter(None, (
-        os.environ.get("XLA_FLAGS"), "--xla_cpu_multi_thread_eigen=false",
-        "intra_op_parallelism_threads=1")))
+    os.environ["XLA_FLAGS"] = _single_threaded_xla_flags()
+
+
+def _process_pool(tasks: dict, workers: int):
+    """Run ``compute_cell(*args)`` for each ``key: args`` in local processes; yield ``(key, values, error)``."""
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
+                             initializer=_single_threaded_worker) as pool:
+        futures = {pool.submit(compute_cell, *args): key for key, args in tasks.items()}
+        print(f"{len(futures)} cell(s) on {min(workers, len(tasks))} worker process(es)", flush=True)
+        for future in as_completed(futures):
+            try:
+                yield futures[future], future.result(), None
+            except Exception as error:  # one failed cell must not lose the others
+                yield futures[future], None, error
+
+
+#: Environment variables a Ray worker inherits from the driver (assets, data folder, import path).
+RAY_WORKER_ENV = ("ACTLIB_ASSETS", "ACTLIB_DATA", "ACTBOOK_MODE", "PYTHONPATH")
+
+
+def _ray_cluster(tasks: dict, workers: int, address: str | None):
+    """Run ``compute_cell(*args)`` for each ``key: args`` as Ray tasks; yield ``(key, values, error)``.
+
+    ``address`` (or ``RAY_ADDRESS``) names a running cluster, whose CPUs then set the parallelism;
+    without one, a local cluster of ``workers`` CPUs is started and shut down again. Each task asks
+    for one CPU and runs XLA single-threaded; values come back to this process, which stores them.
+    """
+    try:
+        import ray
+    except ImportError as error:
+        raise ImportError("--backend ray needs Ray, an optional extra: pip install 'actlib[ray]' "
+                          "(or pip install ray)") from error
+    address = address or os.environ.get("RAY_ADDRESS")
+    env_vars = {key: os.environ[key] for key in RAY_WORKER_ENV if key in os.environ}
+    env_vars["XLA_FLAGS"] = _single_threaded_xla_flags()
+    options = {"address": address, "runtime_env": {"env_vars": env_vars},
+               "include_dashboard": False, "log_to_driver": False}
+    if address is None:
+        options["num_cpus"] = workers
+    owns_cluster = not ray.is_initialized()
+    if owns_cluster:
+        ray.init(**options)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(compute_cell)
+        pending = {remote.remote(*args): key for key, args in tasks.items()}
+        print(f"{len(pending)} cell(s) as Ray tasks on {int(ray.cluster_resources().get('CPU', 0))} "
+              f"CPU(s)", flush=True)
+        while pending:
+            (ready,), _ = ray.wait(list(pending), num_returns=1)
+            key = pending.pop(ready)
+            try:
+                yield key, ray.get(ready), None
+            except Exception as error:  # one failed cell must not lose the others
+                yield key, None, error
+    finally:
+        if owns_cluster:
+            ray.shutdown()
+
+
+BACKENDS = ("local", "ray")
 
 
 def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = False,
-        progress: bool = True, workers: int = 1) -> list[str]:
+        progress: bool = True, workers: int = 1, backend: str = "local",
+        address: str | None = None) -> list[str]:
     """Run every cell of ``chapter`` (or of every chapter, ``"all"``) not already stored.
 
     Args:
-        workers: cells run at once, each in its own single-threaded process (1: in this process,
-            one after the other). Every cell is stored as soon as it finishes, so an interrupted
-            run loses at most the cells in progress.
+        workers: cells run at once, each in its own single-threaded process (1 with the local
+            backend: in this process, one after the other). With ``backend="ray"`` and no
+            ``address``, the size of the local Ray cluster.
+        backend: ``"local"`` (this machine's processes) or ``"ray"`` (Ray tasks, see
+            :func:`_ray_cluster`). Either way every cell is stored here, by this process, as soon
+            as it finishes, so an interrupted run loses at most the cells in progress.
+        address: a running Ray cluster's address (``backend="ray"`` only; default ``RAY_ADDRESS``).
 
     Returns the names of the result files written (in completion order).
     """
     if chapter == "all":
         return [name for each in CHAPTERS
                 for name in run(each, mode=mode, domains=domains, methods=methods, force=force,
-                                progress=progress, workers=workers)]
+                                progress=progress, workers=workers, backend=backend,
+                                address=address)]
     if chapter not in CHAPTERS:
         raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer; got {workers!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for backend='ray'; got backend={backend!r}")
     mode = check_mode(mode)
     cells = _cells(chapter, mode, domains, methods)
     started = time.perf_counter()
@@ -181,36 +259,36 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
             print(f"[{index}/{len(cells)}] {name}: up to date, skipped")
         else:
             pending.append(cell)
-    written = []
+    written, failures = [], []
 
-    def report(name: str, seconds: float, summary: dict) -> None:
+    def store(cell, values: dict, origin: dict) -> None:
+        name, seconds, summary = _store(chapter, mode, cell, values, origin)
         written.append(name)
         print(f"    {name} done in {seconds:.0f} s: {json.dumps(summary)} "
               f"[{len(written)}/{len(pending)} run, {time.perf_counter() - started:.0f} s elapsed]",
               flush=True)
 
-    if workers == 1:
+    if backend == "local" and workers == 1:
         for cell in pending:
             steps = getattr(cell, "steps", None) or getattr(getattr(cell, "pretrain", None), "steps", "?")
             print(f"{_result_name(cell, mode)}: running {len(cell.seeds)} seed(s), {steps} steps")
-            report(*_run_and_save(chapter, mode, cell, progress))
+            origin = provenance()
+            store(cell, _run_any(chapter, cell, progress), origin)
     elif pending:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context,
-                                 initializer=_single_threaded_worker) as pool:
-            futures = {pool.submit(_worker_cell, chapter, CHAPTER_MODULES.get(chapter), mode,
-                                   domains, methods, _result_name(cell, mode)): cell
-                       for cell in pending}
-            print(f"{len(futures)} cell(s) on {min(workers, len(pending))} worker process(es)")
-            failures = []
-            for future in as_completed(futures):
-                try:
-                    report(*future.result())
-                except Exception as error:  # one failed cell must not lose the others
-                    failures.append(f"{_result_name(futures[future], mode)}: {error!r}")
-                    print(f"    FAILED {failures[-1]}", file=sys.stderr, flush=True)
-        if failures:
-            raise RuntimeError(f"{len(failures)} cell(s) failed (the others are stored): {failures}")
+        origin = provenance()  # of the code this process sent out
+        by_name = {_result_name(cell, mode): cell for cell in pending}
+        tasks = {name: (chapter, CHAPTER_MODULES.get(chapter), mode, domains, methods, name)
+                 for name in by_name}
+        finished = (_process_pool(tasks, workers) if backend == "local"
+                    else _ray_cluster(tasks, workers, address))
+        for name, values, error in finished:
+            if error is None:
+                store(by_name[name], values, origin)
+            else:
+                failures.append(f"{name}: {error!r}")
+                print(f"    FAILED {failures[-1]}", file=sys.stderr, flush=True)
+    if failures:
+        raise RuntimeError(f"{len(failures)} cell(s) failed (the others are stored): {failures}")
     print(f"{chapter} ({mode}): {len(written)} cell(s) run, {len(cells) - len(pending)} up to date, "
           f"{time.perf_counter() - started:.0f} s")
     return written
@@ -225,10 +303,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="rerun cells that are up to date")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--workers", type=int, default=1,
-                        help="cells run in parallel, one single-threaded process each (default 1)")
+                        help="cells run in parallel, one single-threaded process each (default 1); "
+                             "with --backend ray, the size of a local Ray cluster")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local processes, or Ray tasks (optional extra: pip install 'actlib[ray]')")
+    parser.add_argument("--ray-address", default=None,
+                        help="address of a running Ray cluster (default: RAY_ADDRESS, else a local one)")
     args = parser.parse_args(argv)
+    if args.ray_address is not None and args.backend != "ray":
+        parser.error("--ray-address needs --backend ray")
     run(args.chapter, mode=args.mode, domains=args.domains, methods=args.methods, force=args.force,
-        progress=not args.no_progress, workers=args.workers)
+        progress=not args.no_progress, workers=args.workers, backend=args.backend,
+        address=args.ray_address)
     return 0
 
 

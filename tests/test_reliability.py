@@ -341,7 +341,8 @@ _DRIVER = textwrap.dedent('''
     import sys
     from actlib import reproduce
     reproduce.CHAPTER_MODULES["ch5"] = "fake_chapter"
-    reproduce.run("ch5", mode="quick", progress=False, workers=int(sys.argv[1]))
+    backend = sys.argv[2] if len(sys.argv) > 2 else "local"
+    reproduce.run("ch5", mode="quick", progress=False, workers=int(sys.argv[1]), backend=backend)
 ''')
 
 
@@ -382,6 +383,37 @@ def test_parallel_workers_store_every_cell_in_one_manifest(tmp_path, monkeypatch
     assert sorted(manifest["files"]) == ["results/ch5_first_quick.json", "results/ch5_second_quick.json"]
     monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
     assert actlib.results.verify_manifest() == []
+
+
+def _stored(data: Path) -> dict:
+    """Each stored result's values, seeds and config (what must not depend on the backend)."""
+    return {path.name: {key: json.loads(path.read_text())[key] for key in ("values", "seeds", "config")}
+            for path in sorted((data / "results").iterdir())}
+
+
+def test_ray_backend_stores_the_same_results_as_the_local_run(tmp_path):
+    """``--backend ray`` on a local Ray cluster: the cells run as Ray tasks, and the driver stores
+    exactly the records the local run stores (values, seeds, config) in one valid manifest."""
+    pytest.importorskip("ray")
+    (tmp_path / "fake_chapter.py").write_text(_FAKE_CHAPTER)
+    runs = {}
+    for backend in ("local", "ray"):
+        env = {**os.environ, "ACTLIB_DATA": str(tmp_path / backend), "FAKE_BLOCK": "0",
+               "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+        env.pop("RAY_ADDRESS", None)  # a local cluster, never a user's running one
+        runs[backend] = subprocess.run([sys.executable, "-c", _DRIVER, "2", backend], env=env,
+                                       capture_output=True, text=True, timeout=300, check=True).stdout
+    assert "2 cell(s) as Ray tasks on 2 CPU(s)" in runs["ray"]
+    assert _stored(tmp_path / "ray") == _stored(tmp_path / "local")
+    manifest = json.loads((tmp_path / "ray" / "manifest.json").read_text())
+    assert sorted(manifest["files"]) == ["results/ch5_first_quick.json", "results/ch5_second_quick.json"]
+
+
+def test_bad_backend_arguments_are_refused_before_any_work():
+    from actlib import reproduce
+
+    _refused(lambda: reproduce.run("ch5", mode="quick", backend="slurm"), "backend")
+    _refused(lambda: reproduce.run("ch5", mode="quick", address="10.0.0.1:6379"), "address")
 
 
 def test_jax_keys_are_not_silently_reused_across_seeds():
