@@ -31,6 +31,7 @@ import multiprocessing
 import os
 import sys
 import time
+import warnings
 from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -199,7 +200,10 @@ def _ray_cluster(tasks: dict, workers: int, address: str | None):
         options["num_cpus"] = workers
     owns_cluster = not ray.is_initialized()
     if owns_cluster:
-        ray.init(**options)
+        with warnings.catch_warnings():
+            # Ray starts its daemons with fork+exec, which JAX's fork warning cannot tell from a bare fork.
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+            ray.init(**options)
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(compute_cell)
         pending = {remote.remote(*args): key for key, args in tasks.items()}
