@@ -10,7 +10,9 @@ mode the Antmaze representation cell; ``--domains pinball antmaze``), ``ch6`` (ย
 6.1-6.2, Taxi with the riding phase, cube-double, cube-triple) and ``all`` (every chapter in
 turn). The cells and runners of ``ch5`` and ``ch6`` live in :mod:`actlib.experiments.camp` and
 :mod:`actlib.experiments.nms`, which expose ``cells(mode, domains, methods)`` and
-``run_cell(cell, progress=...)``. ``--methods`` filters the method names (``nash`` is the Nash-ACF cell).
+``run_cell(cell, progress=...)``. ``--methods`` filters the method names (``nash`` is the Nash-ACF cell;
+in ``ch3`` full mode, ``checkpoint`` is one ACF seed on Taxi and on DoorKey whose encoder is stored in
+``data/checkpoints/`` for the traversals of Figs. 3.3-3.4).
 
 Each experiment cell is written to ``data/results/<name>.json`` (with provenance) as soon as it
 finishes, so an interrupted run loses at most the cell in progress. A rerun skips every cell whose
@@ -36,11 +38,19 @@ from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from actlib.config import MODES, check_mode
-from actlib.results import ResultIntegrityError, load_result, provenance, save_result
+from actlib.results import (
+    ResultIntegrityError,
+    load_result,
+    provenance,
+    save_checkpoint,
+    save_result,
+)
 
 #: Chapters whose experiments live in their own module (``cells`` and ``run_cell`` functions).
 CHAPTER_MODULES = {"ch5": "actlib.experiments.camp", "ch6": "actlib.experiments.nms"}
 CHAPTERS = ("ch3", "ch4", *CHAPTER_MODULES)
+#: Domains whose full run also stores one ACF encoder (``--methods checkpoint``) for Figs. 3.3-3.4.
+CHECKPOINT_DOMAINS = ("taxi", "doorkey")
 #: Baselines of ยง4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
 CH4_BASELINES = ("gcl", "markov", "dms", "vae")
 
@@ -50,11 +60,17 @@ def _ch3_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] 
 
     for domain in domains or DOMAINS:
         for method in methods or METHODS:
-            yield make_cell(domain, method, mode=mode)
+            if method != "checkpoint":
+                yield make_cell(domain, method, mode=mode)
     # Table 3.3: the ACF ablations on DoorKey.
     if "doorkey" in (domains or DOMAINS) and "acf" in (methods or METHODS):
         for ablation in ACF_ABLATIONS:
             yield make_cell("doorkey", "acf", mode=mode, ablation=ablation)
+    # Figs. 3.3-3.4: one ACF seed per pixel domain, its encoder stored for the traversals.
+    if mode == "full" and (methods is None or "checkpoint" in methods):
+        for domain in CHECKPOINT_DOMAINS:
+            if domain in (domains or DOMAINS):
+                yield make_cell(domain, "acf", mode=mode, seeds=(0,), checkpoint=True)
 
 
 def _ch4_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
@@ -132,6 +148,11 @@ def _store(chapter: str, mode: str, cell, values: dict, origin: dict) -> tuple[s
     """Write one finished cell's result (in this process); returns ``(name, seconds, summary)``."""
     name = _result_name(cell, mode)
     config = {**cell.as_config(), "config_hash": cell.config_hash, "mode": mode}
+    checkpoint = values.pop("checkpoint", None)
+    if checkpoint is not None:  # arrays, stored beside the result (actlib.results.save_checkpoint)
+        save_checkpoint(name, checkpoint, config={**config, "n_actions": values["n_actions"]},
+                        command=f"python -m actlib.reproduce {chapter} --mode {mode} --methods checkpoint",
+                        origin=origin)
     save_result(name, values, config=config, seeds=cell.seeds,
                 wall_time_s=values["timing_s"]["total"],
                 command=f"python -m actlib.reproduce {chapter} --mode {mode}", origin=origin)

@@ -5,7 +5,9 @@ from (git commit, config, seeds, wall time, machine, library versions). ``data/m
 lists the sha256 and size of every committed file under ``data/``. A result whose file does not
 match its manifest entry (truncated, edited by hand, half-written) is refused with
 :class:`ResultIntegrityError`, and a missing one raises ``FileNotFoundError`` naming the command
-that regenerates it. All writes are atomic.
+that regenerates it. ``data/checkpoints/<name>.npz`` holds a few small trained parameter sets
+(e.g. the encoders behind Chapter 3's traversals), checked against the same manifest and loaded
+without pickles into the structure of a freshly initialised model. All writes are atomic.
 """
 
 from __future__ import annotations
@@ -21,10 +23,12 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from actlib._io import atomic_write_json, sha256_file
+import numpy as np
+
+from actlib._io import atomic_write_bytes, atomic_write_json, load_npz, npz_bytes, sha256_file
 
 __all__ = ["ResultIntegrityError", "data_dir", "provenance", "save_result", "load_result",
-           "verify_manifest", "result_path"]
+           "verify_manifest", "result_path", "checkpoint_path", "save_checkpoint", "load_checkpoint"]
 
 ENV_DATA = "ACTLIB_DATA"
 _REPO = Path(__file__).resolve().parents[1]
@@ -40,11 +44,21 @@ def data_dir() -> Path:
     return Path(os.environ.get(ENV_DATA) or _REPO / "data")
 
 
+def _check_name(name: str, kind: str) -> str:
+    if not isinstance(name, str) or not name or name.startswith(".") or not all(
+            c.isalnum() or c in "_-." for c in name):
+        raise ValueError(f"{kind} name must use letters, digits, '_', '-' or '.'; got {name!r}")
+    return name
+
+
 def result_path(name: str) -> Path:
     """Where the result ``name`` lives: ``data/results/<name>.json``."""
-    if not name or not all(c.isalnum() or c in "_-." for c in name) or name.startswith("."):
-        raise ValueError(f"result name must use letters, digits, '_', '-' or '.'; got {name!r}")
-    return data_dir() / "results" / f"{name}.json"
+    return data_dir() / "results" / f"{_check_name(name, 'result')}.json"
+
+
+def checkpoint_path(name: str) -> Path:
+    """Where the checkpoint ``name`` lives: ``data/checkpoints/<name>.npz``."""
+    return data_dir() / "checkpoints" / f"{_check_name(name, 'checkpoint')}.npz"
 
 
 def _git_commit() -> str | None:
@@ -135,10 +149,29 @@ def save_result(name: str, values: Mapping[str, Any], *, config: Mapping[str, An
         atomic_write_json(path, record)
     except ValueError as error:
         raise ValueError(f"result {name!r} is not JSON-serialisable without NaN/Inf: {error}") from error
+    _register(path)
+    return path
+
+
+def _register(path: Path) -> None:
+    """Record ``path``'s sha256 and size in the manifest (under the lock)."""
     with _manifest_lock():
         files = _read_manifest()
         files[_relative(path)] = {"sha256": sha256_file(path), "size": path.stat().st_size}
         _write_manifest(files)
+
+
+def _verified(path: Path, kind: str, name: str, hint: str) -> Path:
+    """``path`` if it exists and matches its manifest entry; else a clear error naming ``hint``."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{kind} {name!r} not found at {path}; regenerate it with: {hint}")
+    entry = _read_manifest().get(_relative(path))
+    if entry is None:
+        raise ResultIntegrityError(f"{path} has no entry in {_manifest_path()}: it was not written by "
+                                   f"actlib.results; regenerate it with: {hint}")
+    if path.stat().st_size != entry["size"] or sha256_file(path) != entry["sha256"]:
+        raise ResultIntegrityError(f"{path} does not match its sha256 in {_manifest_path()} (edited or "
+                                   f"truncated); restore it from git or regenerate it with: {hint}")
     return path
 
 
@@ -149,18 +182,81 @@ def load_result(name: str, *, regenerate_hint: str | None = None) -> dict[str, A
         FileNotFoundError: no such result (the message says how to regenerate it).
         ResultIntegrityError: the file is not in the manifest, or its size/sha256 differ.
     """
-    path = result_path(name)
     hint = regenerate_hint or "python -m actlib.reproduce CHAPTER --mode full"
-    if not path.is_file():
-        raise FileNotFoundError(f"cached result {name!r} not found at {path}; regenerate it with: {hint}")
-    entry = _read_manifest().get(_relative(path))
-    if entry is None:
-        raise ResultIntegrityError(f"{path} has no entry in {_manifest_path()}: it was not written by "
-                                   f"actlib.results; regenerate it with: {hint}")
-    if path.stat().st_size != entry["size"] or sha256_file(path) != entry["sha256"]:
-        raise ResultIntegrityError(f"{path} does not match its sha256 in {_manifest_path()} (edited or "
-                                   f"truncated); restore it from git or regenerate it with: {hint}")
-    return json.loads(path.read_text())
+    return json.loads(_verified(result_path(name), "cached result", name, hint).read_text())
+
+
+_META = "__meta__"
+
+
+def _keyed_leaves(params) -> list[tuple[str, np.ndarray]]:
+    import jax
+
+    flat, _ = jax.tree_util.tree_flatten_with_path(params)
+    return [(jax.tree_util.keystr(path), np.asarray(leaf)) for path, leaf in flat]
+
+
+def save_checkpoint(name: str, params, *, config: Mapping[str, Any], command: str,
+                    origin: Mapping[str, Any] | None = None) -> Path:
+    """Write a parameter pytree to ``data/checkpoints/<name>.npz`` atomically, with its sha256 in
+    the manifest.
+
+    The leaves are stored as plain arrays named by their key paths (``"['encoder']['Dense_0']..."``),
+    next to a JSON ``__meta__`` entry holding ``config``, ``command``, the key paths and the
+    :func:`provenance` (``origin``, default: now). Nothing is pickled.
+    """
+    path = checkpoint_path(name)
+    leaves = _keyed_leaves(params)
+    if not leaves:
+        raise ValueError(f"checkpoint {name!r}: params has no array leaves")
+    for key, leaf in leaves:
+        if leaf.dtype == object or not np.all(np.isfinite(leaf)):
+            raise ValueError(f"checkpoint {name!r}: leaf {key} must be a finite numeric array")
+    meta = {"format": _FORMAT, "name": name, "config": dict(config), "command": command,
+            "keys": [key for key, _ in leaves],
+            "provenance": dict(origin) if origin is not None else provenance()}
+    arrays = {f"leaf_{i:04d}": leaf for i, (_, leaf) in enumerate(leaves)}
+    arrays[_META] = np.array(json.dumps(meta, sort_keys=True, allow_nan=False))
+    atomic_write_bytes(path, npz_bytes(arrays))
+    _register(path)
+    return path
+
+
+def load_checkpoint(name: str, like, *, regenerate_hint: str | None = None) -> tuple[Any, dict[str, Any]]:
+    """Load and verify ``data/checkpoints/<name>.npz`` into the structure of ``like``.
+
+    Args:
+        like: a parameter pytree of the model the checkpoint belongs to (e.g. ``method.init(key)``),
+            or a function of the stored ``__meta__`` record returning one (when the model's shape
+            depends on the stored config); its key paths, shapes and dtypes must match exactly.
+
+    Returns:
+        ``(params, meta)``: the stored parameters as a pytree shaped like ``like``, and the
+        ``__meta__`` record (config, command, provenance).
+
+    Raises:
+        FileNotFoundError, ResultIntegrityError: as :func:`load_result`.
+        ValueError: the checkpoint belongs to a different model (key paths, shapes or dtypes differ).
+    """
+    import jax
+
+    hint = regenerate_hint or "python -m actlib.reproduce CHAPTER --mode full"
+    arrays = load_npz(_verified(checkpoint_path(name), "checkpoint", name, hint))
+    meta = json.loads(str(arrays.pop(_META)))
+    if callable(like):
+        like = like(meta)
+    expected = _keyed_leaves(like)
+    if meta["keys"] != [key for key, _ in expected]:
+        raise ValueError(f"checkpoint {name!r} holds parameters {meta['keys']}, but the model given "
+                         f"has {[key for key, _ in expected]}")
+    leaves = []
+    for i, (key, template) in enumerate(expected):
+        stored = arrays[f"leaf_{i:04d}"]
+        if stored.shape != template.shape or stored.dtype != template.dtype:
+            raise ValueError(f"checkpoint {name!r}: {key} is {stored.dtype}{list(stored.shape)}, the "
+                             f"model expects {template.dtype}{list(template.shape)}")
+        leaves.append(stored)
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), meta
 
 
 def verify_manifest() -> list[str]:

@@ -87,6 +87,9 @@ class FactorizationCell:
         data_seed: seed of the data collection (evaluation data use ``data_seed + 1``).
         ablation: name of an ACF ablation of Table 3.3 (a key of :data:`ACF_ABLATIONS`, whose
             settings are in ``method_config``), or ``""`` for none.
+        checkpoint: also return the first seed's trained parameters (under ``"checkpoint"`` in
+            :func:`run_cell`'s values), which ``reproduce`` stores as ``data/checkpoints/<name>.npz``
+            for the traversals of Figs. 3.3-3.4; such a cell is named ``<name>_checkpoint``.
     """
 
     domain: str
@@ -100,6 +103,7 @@ class FactorizationCell:
     method_config: tuple[tuple[str, Any], ...] = ()
     data_seed: int = 0
     ablation: str = ""
+    checkpoint: bool = False
 
     def __post_init__(self):
         if self.domain not in _ALL_DOMAINS:
@@ -115,15 +119,18 @@ class FactorizationCell:
     @property
     def name(self) -> str:
         """Result name: ``ch3_<domain>_<method>[_<ablation>]`` (``ch4_`` for the toy DBN domains)."""
-        suffix = f"_{self.ablation}" if self.ablation else ""
+        suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "")
         return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["seeds"] = list(self.seeds)
         config["method_config"] = dict(self.method_config)
+        # Cells without an ablation or a checkpoint keep the hashes they had before those existed.
         if not self.ablation:
-            del config["ablation"]  # cells without an ablation keep the hashes they had before it existed
+            del config["ablation"]
+        if not self.checkpoint:
+            del config["checkpoint"]
         return config
 
     @property
@@ -299,7 +306,9 @@ def score_cell(trained: TrainedCell, *, baseline=None) -> dict[str, Any]:
 def run_cell(cell: FactorizationCell, *, progress: bool = True) -> dict[str, Any]:
     """Train and score ``cell`` (:func:`train_cell` then :func:`score_cell`).
 
-    Toy DBN cells (Chapter 4) are also scored with the corrected R² of Eq. 4.32.
+    Toy DBN cells (Chapter 4) are also scored with the corrected R² of Eq. 4.32. A checkpoint cell
+    adds ``"checkpoint"``: the first seed's parameters (a pytree of arrays, not JSON), which the
+    caller stores with :func:`actlib.results.save_checkpoint`.
     """
     trained = train_cell(cell, progress=progress)
     baseline = None
@@ -307,7 +316,55 @@ def run_cell(cell: FactorizationCell, *, progress: bool = True) -> dict[str, Any
         from actlib.metrics import baseline_r2
 
         baseline = baseline_r2(trained.evaluation.state, seed=cell.data_seed)
-    return score_cell(trained, baseline=baseline)
+    values = score_cell(trained, baseline=baseline)
+    if cell.checkpoint:
+        import jax
+
+        values["n_actions"] = int(trained.method.config.n_actions)
+        values["checkpoint"] = {"params": jax.tree_util.tree_map(np.asarray, trained.seed_params(0)),
+                                "input_mean": np.asarray(trained.method.model.input_mean, np.float32)}
+    return values
+
+
+def load_trained_checkpoint(cell: FactorizationCell) -> TrainedCell:
+    """The stored checkpoint of ``cell`` as a one-seed :class:`TrainedCell`, no training needed.
+
+    The evaluation data are collected again (deterministic, and cached); the training data are not
+    needed, since the checkpoint stores the observation mean the encoder subtracts and the number
+    of actions. Raises ``FileNotFoundError`` naming the command that makes the checkpoint, and
+    ``ValueError`` when the stored one was made with a different configuration.
+    """
+    import jax
+
+    from actlib.envs import collect
+    from actlib.results import load_checkpoint
+
+    if not cell.checkpoint:
+        raise ValueError(f"cell {cell.name!r} is not a checkpoint cell (make_cell(..., checkpoint=True))")
+    hint = (f"python -m actlib.reproduce {chapter_of(cell.domain)} --mode full --domains {cell.domain} "
+            f"--methods checkpoint")
+    start = time.perf_counter()
+    evaluation = collect(cell.domain, cell.n_eval, seed=cell.data_seed + 1)
+    collect_s = time.perf_counter() - start
+
+    def build(meta):
+        if meta["config"].get("config_hash") != cell.config_hash:
+            raise ValueError(f"checkpoint {cell.name!r} was made with another configuration "
+                             f"(hash {meta['config'].get('config_hash')}, the cell's is {cell.config_hash}); "
+                             f"regenerate it with: {hint}")
+        n_actions, obs_shape = int(meta["config"]["n_actions"]), evaluation.obs.shape[1:]
+        method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], n_actions, obs_shape,
+                                      **dict(cell.method_config))
+        mean = np.zeros(int(np.prod(obs_shape)), np.float32)
+        return {"params": method.init(jax.random.key(0)), "input_mean": mean}
+
+    stored, meta = load_checkpoint(cell.name, build, regenerate_hint=hint)
+    method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], int(meta["config"]["n_actions"]),
+                                  evaluation.obs.shape[1:], input_mean=stored["input_mean"],
+                                  **dict(cell.method_config))
+    params = jax.tree_util.tree_map(lambda x: x[None], stored["params"])  # a leading seed axis of 1
+    one_seed = dataclasses.replace(cell, seeds=cell.seeds[:1])
+    return TrainedCell(one_seed, method, params, evaluation, np.zeros((1, 0)), collect_s, 0.0)
 
 
 _SCORE_KEYS = ("diag", "off_ch3", "off_mean", "off_max", "modularity", "compactness")
