@@ -172,3 +172,35 @@ def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3()
         factorization.make_cell("doorkey", "acf", ablation="no_everything")
     names = [c.name for c in reproduce._ch3_cells("full", ["doorkey"], ["acf"])]
     assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]
+
+
+def test_checkpoint_cell_stores_an_encoder_that_reloads_bit_for_bit(monkeypatch, tmp_path):
+    """A checkpoint cell run through reproduce stores seed 0's parameters and observation mean;
+    loading them back gives the very latents the trained model gives, without retraining."""
+    import numpy as np
+
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
+    cell = _tiny(mode="full", seeds=(0,), checkpoint=True)
+    assert cell.name == "ch3_grid2d_acf_checkpoint"
+    assert _tiny().config_hash == factorization.make_cell(  # plain cells keep their hashes
+        "grid2d", "acf", mode="quick", n_train=400, n_eval=300, steps=20, batch_size=32,
+        checkpoint=False).config_hash
+    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    assert reproduce.run("ch3", mode="full", progress=False) == ["ch3_grid2d_acf_checkpoint"]
+    record = json.loads((tmp_path / "results" / "ch3_grid2d_acf_checkpoint.json").read_text())
+    assert "checkpoint" not in record["values"] and record["values"]["n_actions"] >= 1
+    trained = factorization.train_cell(cell, progress=False)
+    restored = factorization.load_trained_checkpoint(cell)
+    assert np.array_equal(restored.encode(0), trained.encode(0))
+    with pytest.raises(ValueError, match="another configuration"):
+        factorization.load_trained_checkpoint(_tiny(mode="full", seeds=(0,), checkpoint=True, steps=21))
+    with pytest.raises(ValueError, match="not a checkpoint cell"):
+        factorization.load_trained_checkpoint(_tiny())
+
+
+def test_checkpoint_cells_are_full_mode_only_and_selected_by_name():
+    names = [c.name for c in reproduce._cells("ch3", "full", ["taxi", "doorkey"], ["checkpoint"])]
+    assert names == ["ch3_taxi_acf_checkpoint", "ch3_doorkey_acf_checkpoint"]
+    assert all(c.seeds == (0,) for c in reproduce._cells("ch3", "full", ["taxi"], ["checkpoint"]))
+    assert reproduce._cells("ch3", "quick", ["taxi"], ["checkpoint"]) == []
+    assert not any(c.checkpoint for c in reproduce._cells("ch3", "full", ["taxi"], ["acf"]))
