@@ -152,3 +152,36 @@ def test_offline_jshtml_drops_the_cdn_and_keeps_every_button():
 
     with pytest.raises(ValueError, match="unknown animation player icon"):
         offline_jshtml('<i class="fa fa-rocket"></i>')
+
+
+def test_nearest_observations_pick_the_closest_latent_values():
+    from actlib.viz import nearest_observations
+
+    z = np.stack([np.arange(10.0), -np.arange(10.0)], axis=1)
+    obs = np.repeat(np.arange(10, dtype=np.float64)[:, None, None, None] / 10, 2, axis=1).repeat(2, axis=2)
+    picked = nearest_observations(z, obs, 0, 6.2, count=3)
+    assert sorted(np.round(picked[:, 0, 0, 0] * 10).astype(int).tolist()) == [5, 6, 7]
+    mean = nearest_observations(z, obs, 1, -2.0, count=3, mode="mean")      # rows 1, 2, 3
+    assert mean.shape == (1, 2, 2, 1) and mean[0, 0, 0, 0] == pytest.approx(0.2)
+    for bad in (dict(latent=2, value=0.0), dict(latent=0, value=np.nan), dict(latent=0, value=0.0, count=0),
+                dict(latent=0, value=0.0, mode="median")):
+        with pytest.raises(ValueError):
+            nearest_observations(z, obs, **bad)
+
+
+def test_traversal_slider_redraws_when_the_latent_or_value_moves():
+    from actlib.viz import traversal_slider
+
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=(200, 2))
+    obs = (rng.uniform(size=(200, 4, 4, 3)) * 255).astype(np.uint8)
+    box = traversal_slider(z, obs, latents=[1, 0], labels=["b", "a"], count=2)
+    choose, slider, image = box.children
+    assert choose.value == 1 and slider.min < slider.value < slider.max
+    first = image.value
+    slider.value = slider.max
+    assert image.value != first and image.value[:8] == b"\x89PNG\r\n\x1a\n"
+    choose.value = 0
+    assert slider.min == pytest.approx(np.quantile(z[:, 0], 0.02))
+    with pytest.raises(ValueError, match="one label per latent"):
+        traversal_slider(z, obs, latents=[0, 1], labels=["a"])

@@ -67,3 +67,95 @@ def plot_traversals(z: np.ndarray, obs: np.ndarray, *, latents=None, n_bins: int
         axes[row, 0].set_ylabel(label, fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: float, *,
+                         count: int = 4, mode: str = "sample", seed: int = 0) -> np.ndarray:
+    """Observations whose latent ``latent`` is closest to ``value`` (one point of a traversal).
+
+    Args:
+        z, obs: as :func:`traversal_frames`.
+        value: the latent value to look at.
+        count: how many observations: the ``count`` nearest, shown one by one (``mode="sample"``,
+            in random order) or averaged into one image (``mode="mean"``).
+
+    Returns:
+        ``[count, H, W, C]`` (sample) or ``[1, H, W, C]`` (mean), float in [0, 1].
+    """
+    z, obs = np.asarray(z), np.asarray(obs)
+    if z.ndim != 2 or obs.ndim != 4 or len(z) != len(obs):
+        raise ValueError(f"expected z [N, K] and obs [N, H, W, C] with the same N; got {z.shape} and {obs.shape}")
+    if not 0 <= latent < z.shape[1]:
+        raise ValueError(f"latent must be in [0, {z.shape[1]}); got {latent}")
+    if not np.isfinite(value):
+        raise ValueError(f"value must be finite; got {value}")
+    if mode not in ("mean", "sample"):
+        raise ValueError(f"mode must be 'mean' or 'sample'; got {mode!r}")
+    if not 1 <= count <= len(z):
+        raise ValueError(f"count must be in [1, N={len(z)}]; got {count}")
+    nearest = np.argsort(np.abs(z[:, latent] - value), kind="stable")[:count]
+    scale = 255.0 if obs.dtype == np.uint8 else 1.0
+    chosen = obs[np.random.default_rng(seed).permutation(nearest)].astype(np.float64) / scale
+    return np.clip(chosen.mean(axis=0, keepdims=True) if mode == "mean" else chosen, 0.0, 1.0)
+
+
+def _row_png(images: np.ndarray, titles, *, scale: float) -> bytes:
+    import matplotlib.pyplot as plt
+
+    from actlib.viz.widgets import figure_png
+
+    fig, axes = plt.subplots(1, len(images), figsize=(scale * 1.1 * len(images), scale * 1.25), squeeze=False)
+    for ax, image, title in zip(axes[0], images, titles, strict=True):
+        ax.imshow(image.squeeze(-1) if image.shape[-1] == 1 else image, cmap="gray", vmin=0, vmax=1)
+        ax.set_xticks([]), ax.set_yticks([])
+        ax.set_title(title, fontsize=7)
+    fig.tight_layout()
+    png = figure_png(fig)
+    plt.close(fig)
+    return png
+
+
+def traversal_slider(z: np.ndarray, obs: np.ndarray, *, latents, labels, mode: str = "sample",
+                     count: int = 4, scale: float = 1.0):
+    """A live traversal: pick a latent, move a slider over its value, see the nearest observations.
+
+    The callback is Python, so the slider responds in a running kernel only; on a static page the
+    widget shows its first state (pair it with :func:`plot_traversals` as the static figure).
+
+    Args:
+        latents: latent indices offered in the drop-down; labels: their names (same length).
+        mode, count: as :func:`nearest_observations`.
+
+    Returns:
+        An ``ipywidgets.VBox`` (drop-down, slider, image); display it as a cell's last expression.
+    """
+    import ipywidgets as widgets
+
+    z = np.asarray(z)
+    latents, labels = list(latents), [str(label) for label in labels]
+    if not latents or len(latents) != len(labels):
+        raise ValueError(f"need one label per latent and at least one latent; got {len(latents)} "
+                         f"latents and {len(labels)} labels")
+    choose = widgets.Dropdown(options=list(zip(labels, latents, strict=True)), value=latents[0],
+                              description="latent")
+    slider = widgets.FloatSlider(description="value", continuous_update=False, readout_format=".2f")
+    image = widgets.Image(format="png")
+
+    def redraw(*_):
+        images = nearest_observations(z, obs, choose.value, slider.value, count=count, mode=mode)
+        title = f"z = {slider.value:+.2f}"
+        image.value = _row_png(images, [title] * len(images), scale=scale)
+
+    def rescale(*_):
+        low, high = np.quantile(z[:, choose.value], [0.02, 0.98])
+        slider.unobserve(redraw, "value")
+        slider.min, slider.max = -1e9, 1e9  # widen first so min <= max holds at every assignment
+        slider.min, slider.max = float(low), float(high)
+        slider.step = float(high - low) / 50 or 0.01
+        slider.value = float(np.median(z[:, choose.value]))
+        slider.observe(redraw, "value")
+        redraw()
+
+    choose.observe(rescale, "value")
+    rescale()
+    return widgets.VBox([choose, slider, image])
