@@ -65,7 +65,8 @@ BlockSpec = int | Sequence[Sequence[int]] | None
 
 
 # --------------------------------------------------------------------------------------------
-# validation helpers (shared by every public function)
+# validation helpers (shared by every public function; the methods, agents and environments
+# reuse _as_float, _check_finite, _finite and _as_index for their own array arguments)
 # --------------------------------------------------------------------------------------------
 
 
@@ -90,6 +91,31 @@ def _check_finite(name: str, a: np.ndarray) -> None:
         raise ValueError(
             f"{name} must be finite; found {int(bad.sum())} NaN/Inf value(s), first at index {first}"
         )
+
+
+def _finite(name: str, x, *, dtype=np.float64) -> np.ndarray:
+    """``x`` as a finite, real ``dtype`` array (text, complex, object and NaN/Inf refused)."""
+    a = _as_float(name, x)
+    _check_finite(name, a)
+    return a.astype(dtype, copy=False)
+
+
+def _as_index(name: str, x, *, high: int | None = None) -> np.ndarray:
+    """``x`` as an ``int64`` array of indices in ``[0, high)`` (any ``>= 0`` when ``high`` is None).
+
+    Integer dtypes only: a float, bool, complex, text or object array is refused, not cast.
+    """
+    try:
+        a = None if isinstance(x, (str, bytes)) else np.asarray(x)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.dtype.kind not in "iu":
+        got = f"dtype {a.dtype}" if a is not None else f"{type(x).__name__} {str(x)[:20]!r}"
+        raise ValueError(f"{name} must be an array of integer indices; got {got}")
+    if a.size and (a.min() < 0 or (high is not None and a.max() >= high)):
+        allowed = f"[0, {high})" if high is not None else "[0, inf)"
+        raise ValueError(f"{name} must lie in {allowed}; got values in [{a.min()}, {a.max()}]")
+    return a.astype(np.int64)
 
 
 def _samples(name: str, x, *, allow_blocks: bool) -> tuple[np.ndarray, list[np.ndarray] | None]:

@@ -55,8 +55,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from actlib.methods._config import check_config_numbers
+from actlib.metrics import _as_index, _finite
 from actlib.nn import make_encoder
 from actlib.nn.encoders import ENCODER_KINDS
+from actlib.train import _check_positive_int
 
 __all__ = ["CAMPConfig", "CAMP", "CAMPModel", "camp", "camp_batches", "info_nce",
            "weighted_bce", "gaussian_log_density_matrix", "previous_index", "CAMP_BATCH_FIELDS"]
@@ -185,6 +187,9 @@ def gaussian_log_density_matrix(x, mean, log_std):
     Returns:
         ``[N, N]`` log-densities (row i: Gaussian i evaluated at every point).
     """
+    if jnp.ndim(x) != 2 or jnp.shape(mean) != jnp.shape(x) or jnp.shape(log_std) != jnp.shape(x):
+        raise ValueError(f"x, mean and log_std must all be [N, d]; got shapes {jnp.shape(x)}, "
+                         f"{jnp.shape(mean)} and {jnp.shape(log_std)}")
     inv_var = jnp.exp(-2.0 * log_std)                                    # [N, d]
     sq = (x[None, :, :] - mean[:, None, :]) ** 2                          # [N, N, d]
     return (-0.5 * (sq * inv_var[:, None, :]).sum(-1) - log_std.sum(-1)[:, None]
@@ -197,6 +202,9 @@ def info_nce(scores):
     ``scores[i, j]`` is a critic's value for the pair (context i, target j); the diagonal holds
     the true pairs. ``info_nce + log N`` is a lower bound on the mutual information.
     """
+    shape = jnp.shape(scores)
+    if len(shape) != 2 or shape[0] != shape[1] or shape[0] == 0:
+        raise ValueError(f"scores must be a square [N, N] critic matrix with N >= 1; got shape {shape}")
     return jnp.mean(jnp.diagonal(jax.nn.log_softmax(scores, axis=1)))
 
 
@@ -211,6 +219,9 @@ def weighted_bce(logits, labels):
         ``1/(2 (1 − p_o))`` for negatives, ``p_o`` the batch's positive rate clipped to
         ``[1/N, 1 − 1/N]`` (treated as a constant).
     """
+    if jnp.ndim(logits) != 2 or jnp.shape(labels) != jnp.shape(logits):
+        raise ValueError(f"logits and labels must both be [N, n_options]; got shapes {jnp.shape(logits)} "
+                         f"and {jnp.shape(labels)}")
     y = labels.astype(jnp.float32)
     n = y.shape[0]
     p = jax.lax.stop_gradient(jnp.clip(y.mean(0), 1.0 / n, 1.0 - 1.0 / n))
@@ -231,6 +242,8 @@ class CAMP(NamedTuple):
         initiation: ``initiation(params, z) -> probabilities [N, n_options]`` of Î.
         reward_duration: ``reward_duration(params, z_prev, option_prev, z, option) -> (R̂, κ̂)``.
         loss: ``loss(params, batch, key) -> (L, aux)``; ``aux`` holds every term and the MI bounds.
+            It checks the batch's fields and shapes (also under jit); the values (finite, options in
+            range) are checked once, by :func:`camp_batches`.
     """
 
     config: CAMPConfig
@@ -246,14 +259,42 @@ class CAMP(NamedTuple):
 def camp(config: CAMPConfig, obs_shape: Sequence[int], *, input_mean=None) -> CAMP:
     """Build CAMP for observations of shape ``obs_shape``: ``[d_s]`` states (``encoder="mlp"``) or
     ``[H, W]`` / ``[H, W, C]`` pixels. ``input_mean`` (same shape) is subtracted inside the encoder."""
-    obs_shape = tuple(int(d) for d in obs_shape)
+    if isinstance(obs_shape, str | bytes) or not hasattr(obs_shape, "__len__") or not 1 <= len(obs_shape) <= 3:
+        raise ValueError(f"obs_shape must be a sequence of 1 to 3 positive ints ([d_s], [H, W] or [H, W, C]); "
+                         f"got {obs_shape!r}")
+    obs_shape = tuple(_check_positive_int(f"obs_shape[{i}]", d) for i, d in enumerate(obs_shape))
+    if input_mean is not None:
+        input_mean = _finite("input_mean", input_mean, dtype=np.float32)
+        if input_mean.size != math.prod(obs_shape):
+            raise ValueError(f"input_mean must have the observation shape {obs_shape} (or be its flattening); "
+                             f"got shape {input_mean.shape}")
     model = CAMPModel(config, obs_shape, input_mean)
     c = config
+
+    def check_batch(batch):
+        """The batch's fields and shapes (static, so this also runs while tracing under jit)."""
+        missing = [k for k in CAMP_BATCH_FIELDS if k not in batch]
+        if missing:
+            raise KeyError(f"CAMP batch is missing fields {missing}; expected {CAMP_BATCH_FIELDS} (see camp_batches)")
+        if jnp.ndim(batch["option"]) != 1:
+            raise ValueError(f"CAMP batch field option must be int [N]; got shape {jnp.shape(batch['option'])}")
+        n = jnp.shape(batch["option"])[0]
+        want = {"obs": (n, *obs_shape), "next_obs": (n, *obs_shape), "prev_obs": (n, *obs_shape),
+                "prev_option": (n,), "has_prev": (n,), "reward": (n,), "duration": (n,),
+                "initiation": (n, c.n_options)}
+        for name, shape in want.items():
+            if tuple(jnp.shape(batch[name])) != shape:
+                raise ValueError(f"CAMP batch field {name} must have shape {shape} (N = {n} from option); got "
+                                 f"{tuple(jnp.shape(batch[name]))}")
+        if n < 2:
+            raise ValueError(f"CAMP's InfoNCE needs at least 2 samples per batch; got {n}")
 
     def init(key):
         return model.init(key, jnp.zeros((2, *obs_shape), jnp.float32), jnp.zeros(2, jnp.int32))
 
     def encode(params, obs):
+        if tuple(jnp.shape(obs)[1:]) != obs_shape:
+            raise ValueError(f"obs must be [N, {', '.join(map(str, obs_shape))}]; got shape {tuple(jnp.shape(obs))}")
         return model.apply(params, obs, method=CAMPModel.encode)
 
     def transition(params, z, option):
@@ -266,9 +307,8 @@ def camp(config: CAMPConfig, obs_shape: Sequence[int], *, input_mean=None) -> CA
         return model.apply(params, z_prev, option_prev, z, option, method=CAMPModel.reward_duration)
 
     def loss(params, batch, key):
+        check_batch(batch)
         n = batch["option"].shape[0]
-        if n < 2:
-            raise ValueError(f"CAMP's InfoNCE needs at least 2 samples per batch; got {n}")
         k1, k2 = jax.random.split(key)
         z = encode(params, batch["obs"])
         z_next = encode(params, batch["next_obs"])
@@ -316,7 +356,7 @@ def previous_index(episode) -> tuple[np.ndarray, np.ndarray]:
         ``(prev int64 [N], has_prev bool [N])``: ``prev[t] = t − 1`` where execution ``t − 1``
         belongs to the same episode, else ``t`` (and ``has_prev[t] = False``).
     """
-    episode = np.asarray(episode)
+    episode = _as_index("episode", episode)
     if episode.ndim != 1 or episode.size == 0:
         raise ValueError(f"episode must be a non-empty int [N] array; got shape {episode.shape}")
     has_prev = np.zeros(episode.shape[0], bool)
@@ -342,17 +382,29 @@ def camp_batches(data) -> dict[str, np.ndarray]:
 
     Returns:
         a dict of ``[N, ...]`` arrays with the fields :data:`CAMP_BATCH_FIELDS`.
+
+    Raises:
+        KeyError: a missing field. ValueError: a field that is not numeric, not finite, of the
+            wrong shape or length, an option outside ``[0, n_options)`` (``n_options`` is the width
+            of ``initiation``), an initiation entry other than 0/1, or a duration below 1.
     """
-    obs, next_obs = _field(data, "obs"), _field(data, "next_obs")
-    option = _field(data, "option").astype(np.int32)
-    n = option.shape[0]
-    initiation = _field(data, "initiation").astype(bool)
-    if obs.shape != next_obs.shape or obs.shape[0] != n or initiation.shape[0] != n:
-        raise ValueError(f"obs {obs.shape}, next_obs {next_obs.shape}, option {option.shape} and "
-                         f"initiation {initiation.shape} must share N")
-    prev, has_prev = previous_index(_field(data, "episode"))
-    return {"obs": obs.astype(np.float32), "next_obs": next_obs.astype(np.float32),
-            "prev_obs": obs[prev].astype(np.float32), "option": option, "prev_option": option[prev],
-            "has_prev": has_prev, "initiation": initiation,
-            "reward": _field(data, "reward").astype(np.float32),
-            "duration": _field(data, "duration").astype(np.float32)}
+    obs, next_obs = (_finite(k, _field(data, k), dtype=np.float32) for k in ("obs", "next_obs"))
+    initiation = _finite("initiation", _field(data, "initiation"))
+    if initiation.ndim != 2 or initiation.shape[1] == 0 or not np.isin(initiation, (0, 1)).all():
+        raise ValueError(f"initiation must be a bool [N, n_options] array (0/1 entries); got shape "
+                         f"{initiation.shape}")
+    option = _as_index("option", _field(data, "option"), high=initiation.shape[1]).astype(np.int32)
+    reward, duration = (_finite(k, _field(data, k), dtype=np.float32) for k in ("reward", "duration"))
+    episode = _field(data, "episode")
+    n = option.shape[0] if option.ndim == 1 else -1
+    shapes = {"obs": obs.shape[:1], "next_obs": next_obs.shape[:1], "initiation": initiation.shape[:1],
+              "option": option.shape, "reward": reward.shape, "duration": duration.shape, "episode": np.shape(episode)}
+    if obs.ndim < 2 or obs.shape != next_obs.shape or any(s != (n,) for s in shapes.values()):
+        raise ValueError(f"option data fields must share N (obs and next_obs [N, ...] of one shape, the others [N]); "
+                         f"got obs {obs.shape}, next_obs {next_obs.shape}, "
+                         + ", ".join(f"{k} {np.shape(_field(data, k))}" for k in shapes if k not in ("obs", "next_obs")))
+    if duration.size and duration.min() < 1:
+        raise ValueError(f"duration (kappa) must be >= 1; got minimum {duration.min()}")
+    prev, has_prev = previous_index(episode)
+    return {"obs": obs, "next_obs": next_obs, "prev_obs": obs[prev], "option": option, "prev_option": option[prev],
+            "has_prev": has_prev, "initiation": initiation.astype(bool), "reward": reward, "duration": duration}

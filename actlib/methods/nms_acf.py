@@ -63,8 +63,10 @@ from actlib.methods._batch import batch_field, noisy_latent_pair
 from actlib.methods._config import check_config_numbers
 from actlib.methods.acf import candidate_index
 from actlib.methods.nash_acf import SparsitySignals
+from actlib.metrics import _as_index, _finite
 from actlib.nn import FactorEnergies, make_encoder
 from actlib.nn.summary import SegmentSummary
+from actlib.train import _check_positive_int
 
 __all__ = ["NMSACFConfig", "NMSACF", "NMSACFModel", "nms_acf", "nms_losses", "score_signals", "segment_batch"]
 
@@ -205,6 +207,8 @@ def nms_losses(fwd, inv, subgoal, recon, *, z, z_next, actions, mask) -> dict[st
     Returns:
         ``{"fwd", "inv", "decoder", "subgoal"}``, scalars averaged over the batch.
     """
+    if jnp.ndim(fwd) != 2 or jnp.shape(inv) != jnp.shape(fwd):
+        raise ValueError(f"fwd and inv must both be [N, M] energies; got shapes {jnp.shape(fwd)} and {jnp.shape(inv)}")
     labels = jnp.zeros(fwd.shape[0], jnp.int32)
     target = jax.lax.stop_gradient(z_next - z)
     weights = mask.astype(jnp.float32)
@@ -215,37 +219,65 @@ def nms_losses(fwd, inv, subgoal, recon, *, z, z_next, actions, mask) -> dict[st
             "subgoal": jnp.square(subgoal - target).sum(-1).mean()}
 
 
-def segment_batch(obs, actions, next_obs, *, phase=None, kappa=None, mask=None) -> dict[str, Any]:
+def segment_batch(obs, actions, next_obs, *, phase=None, kappa=None, mask=None,
+                  n_phases: int | None = None) -> dict[str, Any]:
     """Validate segments and pack them as the dict :func:`nms_acf`'s loss reads.
 
     Args:
-        obs, next_obs: ``[M, d_x]``; actions: ``[M, T, d_a]``;
-        phase: int ``[M]`` (default all 0); kappa: int ``[M]`` real lengths (default ``T``);
-        mask: ``[M, T]`` (default: ``1`` for the first ``kappa`` steps).
+        obs, next_obs: ``[M, d_x]``; actions: ``[M, T, d_a]`` (``M, T, d_a >= 1``), all finite;
+        phase: int ``[M]`` (default all 0), in ``[0, n_phases)`` when ``n_phases`` is given (the
+            model's phase embedding has ``n_phases`` rows: a larger label would read NaN);
+        kappa: int ``[M]`` real lengths in ``[1, T]`` (default ``T``);
+        mask: ``[M, T]`` weights in ``[0, 1]`` (default: ``1`` for the first ``kappa`` steps).
 
     Returns:
         ``{"obs", "action", "next_obs", "mask", "phase", "kappa"}`` (float32 / int32 arrays).
+
+    Raises:
+        ValueError: naming the argument that is not numeric, not finite, empty, of the wrong shape,
+            or out of range (integer fields must have an integer dtype).
     """
     import numpy as np
 
-    obs, next_obs, actions = (np.asarray(x, np.float32) for x in (obs, next_obs, actions))
-    if obs.ndim != 2 or obs.shape != next_obs.shape:
-        raise ValueError(f"obs and next_obs must both be [M, d_x]; got {obs.shape} and {next_obs.shape}")
-    if actions.ndim != 3 or actions.shape[0] != obs.shape[0]:
-        raise ValueError(f"actions must be [M, T, d_a] with M = {obs.shape[0]}; got {actions.shape}")
+    obs, next_obs, actions = (_finite(k, x, dtype=np.float32)
+                              for k, x in (("obs", obs), ("next_obs", next_obs), ("actions", actions)))
+    if obs.ndim != 2 or obs.shape != next_obs.shape or 0 in obs.shape:
+        raise ValueError(f"obs and next_obs must both be [M, d_x] with M, d_x >= 1; got {obs.shape} and {next_obs.shape}")
+    if actions.ndim != 3 or actions.shape[0] != obs.shape[0] or 0 in actions.shape:
+        raise ValueError(f"actions must be [M, T, d_a] with M = {obs.shape[0]} and T, d_a >= 1; got {actions.shape}")
     m, t = actions.shape[:2]
-    kappa = np.full(m, t, np.int32) if kappa is None else np.asarray(kappa, np.int32)
-    phase = np.zeros(m, np.int32) if phase is None else np.asarray(phase, np.int32)
+    kappa = np.full(m, t, np.int32) if kappa is None else _as_index("kappa", kappa).astype(np.int32)
+    phase = np.zeros(m, np.int32) if phase is None else _as_index("phase", phase, high=n_phases).astype(np.int32)
     if kappa.shape != (m,) or kappa.min() < 1 or kappa.max() > t:
-        raise ValueError(f"kappa must be int [M] in [1, {t}]; got shape {kappa.shape}")
-    if phase.shape != (m,) or phase.min() < 0:
-        raise ValueError(f"phase must be non-negative int [M]; got shape {phase.shape}")
+        raise ValueError(f"kappa must be int [M] = [{m}] with values in [1, T = {t}]; got shape {kappa.shape}, "
+                         f"values in [{kappa.min() if kappa.size else None}, {kappa.max() if kappa.size else None}]")
+    if phase.shape != (m,):
+        raise ValueError(f"phase must be int [M] = [{m}]; got shape {phase.shape}")
     if mask is None:
         mask = (np.arange(t)[None] < kappa[:, None]).astype(np.float32)
-    mask = np.asarray(mask, np.float32)
-    if mask.shape != (m, t):
-        raise ValueError(f"mask must be [M, T] = {(m, t)}; got {mask.shape}")
+    mask = _finite("mask", mask, dtype=np.float32)
+    if mask.shape != (m, t) or mask.min() < 0 or mask.max() > 1:
+        raise ValueError(f"mask must be [M, T] = {(m, t)} with values in [0, 1]; got shape {mask.shape}")
     return {"obs": obs, "action": actions, "next_obs": next_obs, "mask": mask, "phase": phase, "kappa": kappa}
+
+
+def _check_segments(batch, config: NMSACFConfig, obs_dim: int) -> int:
+    """``N`` of a :func:`segment_batch` dict after checking its fields and shapes against the model
+    (shapes are static, so this also runs while tracing under jit)."""
+    fields = ("obs", "action", "next_obs", "mask", "phase", "kappa")
+    missing = [k for k in fields if k not in batch] if isinstance(batch, dict) else []
+    if missing:
+        raise KeyError(f"NMS-ACF batch is missing fields {missing}; expected {fields} (see segment_batch)")
+    shapes = {k: tuple(jnp.shape(batch_field(batch, k))) for k in fields}
+    n = shapes["obs"][0] if shapes["obs"] else 0
+    t, d_a = config.max_steps, config.action_dim
+    want = {"obs": (n, obs_dim), "next_obs": (n, obs_dim), "action": (n, t, d_a), "mask": (n, t),
+            "phase": (n,), "kappa": (n,)}
+    for name, shape in want.items():
+        if shapes[name] != shape:
+            raise ValueError(f"NMS-ACF batch field {name} must have shape {shape} (obs_dim = {obs_dim}, "
+                             f"max_steps = {t}, action_dim = {d_a}); got {shapes[name]}")
+    return n
 
 
 class NMSACF(NamedTuple):
@@ -270,7 +302,8 @@ class NMSACF(NamedTuple):
 
 def nms_acf(config: NMSACFConfig, obs_dim: int) -> NMSACF:
     """Build NMS-ACF for ``[d_x]`` feature observations (e.g. the MLP-mixed cube states)."""
-    model = NMSACFModel(config, int(obs_dim))
+    obs_dim = _check_positive_int("obs_dim", obs_dim)
+    model = NMSACFModel(config, obs_dim)
     t, d_a = config.max_steps, config.action_dim
 
     def init(key):
@@ -285,6 +318,9 @@ def nms_acf(config: NMSACFConfig, obs_dim: int) -> NMSACF:
         return model.apply(params, z_next, actions, mask, phase, kappa, z, method=NMSACFModel.factor_energies)
 
     def loss(params, batch, key):
+        n = _check_segments(batch, config, obs_dim)
+        if n < 2:
+            raise ValueError(f"NMS-ACF's InfoNCE needs at least 2 segments per batch; got {n}")
         z, actions, z_next, negatives_key = noisy_latent_pair(encode, params, batch, key, config.noise_std)
         actions = jnp.asarray(actions)
         mask, phase, kappa = (jnp.asarray(batch_field(batch, k)) for k in ("mask", "phase", "kappa"))
@@ -308,6 +344,9 @@ def score_signals(method: NMSACF, params, batch, *, chunk_size: int = 1024) -> S
     moves it like the discrete score differences (row i of the pulled-back ``Δ``: factor i's
     response to each action dimension).
     """
+    chunk_size = _check_positive_int("chunk_size", chunk_size)
+    if _check_segments(batch, method.config, method.model.obs_dim) < 1:
+        raise ValueError("score_signals needs at least one segment; got an empty batch")
     z = method.encode(params, jnp.asarray(batch_field(batch, "obs")))
     z_next = method.encode(params, jnp.asarray(batch_field(batch, "next_obs")))
     actions, mask, phase, kappa = (jnp.asarray(batch_field(batch, k)) for k in ("action", "mask", "phase", "kappa"))

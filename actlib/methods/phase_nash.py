@@ -51,7 +51,9 @@ import numpy as np
 from actlib.methods._batch import batch_field
 from actlib.methods._config import check_config_numbers
 from actlib.methods.nash_acf import PLAYERS, bargaining_objective, player_utilities, pull_back
+from actlib.metrics import _as_index, _finite, _is_real, _vector
 from actlib.nn import CouplingAdapter
+from actlib.train import _check_positive_int
 
 __all__ = ["PHASE_OBJECTIVES", "PhaseNashConfig", "PhaseNash", "phase_nash", "stratify", "block_norms",
            "phase_utilities", "phase_objective"]
@@ -130,18 +132,25 @@ def stratify(signals, phase, *, n_phases: int, rows: int, seed: int = 0) -> tupl
     Returns:
         ``(arrays, frequencies)``: each field of ``signals`` as ``[rows, |Φ|, ...]``, and the
         phases' frequencies ``p_φ`` in the data ``[|Φ|]``.
+
+    Raises:
+        ValueError: a non-positive ``n_phases`` or ``rows``, a ``phase`` that is not an integer
+            ``[N]`` array in ``[0, n_phases)``, or signals that are not finite ``[N, ...]`` arrays.
     """
-    phase = np.asarray(phase)
-    fields = signals._asdict() if hasattr(signals, "_asdict") else dict(signals)
-    n = len(phase)
-    if phase.ndim != 1 or any(np.shape(v)[0] != n for v in fields.values()):
-        raise ValueError(f"phase must be int [N] matching the signals' N; got {phase.shape}")
+    n_phases, rows = _check_positive_int("n_phases", n_phases), _check_positive_int("rows", rows)
+    phase = _as_index("phase", phase, high=n_phases)
+    fields = {k: _finite(k, v, dtype=np.float32)
+              for k, v in (signals._asdict() if hasattr(signals, "_asdict") else dict(signals)).items()}
+    n = len(phase) if phase.ndim == 1 else -1
+    if not fields or any(v.ndim == 0 or v.shape[0] != n for v in fields.values()):
+        raise ValueError(f"phase must be int [N] matching the signals' N; got phase {phase.shape}, signals "
+                         f"{ {k: v.shape for k, v in fields.items()} }")
     counts = np.bincount(phase, minlength=n_phases)
     if len(counts) != n_phases or (counts == 0).any():
         raise ValueError(f"every phase in [0, {n_phases}) needs at least one transition; counts {counts.tolist()}")
     rng = np.random.default_rng(seed)
     index = np.stack([rng.choice(np.flatnonzero(phase == p), rows) for p in range(n_phases)], axis=1)  # [rows, P]
-    return {k: np.asarray(v)[index] for k, v in fields.items()}, counts / n
+    return {k: v[index] for k, v in fields.items()}, counts / n
 
 
 def block_norms(hessian, delta, block: int):
@@ -149,8 +158,13 @@ def block_norms(hessian, delta, block: int):
 
     Returns ``([..., K, K], [..., K, C])`` with ``K = D / block``; ``block = 1`` returns the inputs.
     """
+    block = _check_positive_int("block", block)
     if block == 1:
         return hessian, delta
+    h_shape, g_shape = jnp.shape(hessian), jnp.shape(delta)
+    if len(h_shape) < 2 or h_shape[-1] != h_shape[-2] or g_shape[:-1] != h_shape[:-1]:
+        raise ValueError(f"hessian must be [..., D, D] and delta [..., D, C] with the same leading axes; got "
+                         f"shapes {h_shape} and {g_shape}")
     d = hessian.shape[-1]
     if d % block:
         raise ValueError(f"latent size {d} is not a multiple of block {block}")
@@ -169,16 +183,36 @@ def phase_utilities(hessian, delta, *, block: int = 1, eps: float = 1e-12) -> di
     Returns:
         ``{"action", "row", "col"}``, each ``[|Φ|, K]``: ``ℓ^{i,φ}``.
     """
+    if jnp.ndim(hessian) != 4 or jnp.ndim(delta) != 4:
+        raise ValueError(f"hessian and delta must be stratified [B, |Φ|, D, D] and [B, |Φ|, D, C]; got shapes "
+                         f"{jnp.shape(hessian)} and {jnp.shape(delta)}")
     h, g = block_norms(hessian, delta, block)
     return jax.vmap(lambda a, b: player_utilities(a, b, eps=eps), in_axes=(1, 1))(h, g)
 
 
 def phase_objective(utilities, *, weights, disagreement, players: str = "action+temporal",
                     objective: str = "phase_nash", log_eps: float = 1e-3):
-    """The scalar the adapter maximises (module docstring), from :func:`phase_utilities`."""
+    """The scalar the adapter maximises (module docstring), from :func:`phase_utilities`.
+
+    ``weights`` holds one non-negative ``p_φ`` per phase (per row of the utilities), ``disagreement``
+    is ``(d_a, d_f)`` and ``log_eps > 0`` the guard inside each log.
+    """
     if objective not in PHASE_OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; expected one of {PHASE_OBJECTIVES}")
-    weights = jnp.asarray(weights, jnp.float32)
+    missing = [k for k in ("action", "row", "col") if k not in utilities]
+    if missing:
+        raise KeyError(f"utilities is missing the players {missing} (see phase_utilities)")
+    n_phases = {jnp.shape(v)[0] if jnp.ndim(v) == 2 else None for v in utilities.values()}
+    w = _vector("weights", weights)
+    if n_phases != {w.size} or (w < 0).any():
+        raise ValueError(f"weights must hold one non-negative p_φ per phase; got {w.tolist()} for utilities of "
+                         f"shapes { {k: jnp.shape(v) for k, v in utilities.items()} } ([|Φ|, K] each)")
+    disagreement = tuple(float(d) for d in _vector("disagreement", disagreement))
+    if len(disagreement) != 2:
+        raise ValueError(f"disagreement must be the pair (d_a, d_f); got {disagreement}")
+    if not (_is_real(log_eps) and np.isfinite(log_eps) and log_eps > 0):
+        raise ValueError(f"log_eps must be a finite number > 0; got {log_eps!r}")
+    weights = jnp.asarray(w, jnp.float32)
     per_phase = [{k: v[p] for k, v in utilities.items()} for p in range(weights.shape[0])]
 
     def value(u, kind):
@@ -216,6 +250,21 @@ def phase_nash(config: PhaseNashConfig) -> PhaseNash:
     """Build the phase-conditioned adapter phase for ``config``."""
     d = config.latent_dim
     adapter = CouplingAdapter(d, n_layers=config.adapter_layers, hidden=config.adapter_hidden)
+    p, c = config.n_phases, config.n_action_columns
+
+    def check_batch(batch):
+        """Fields and shapes of a stratified batch (static: this also runs under jit)."""
+        fields = ("z", "z_next", "cross_hessian", "score_difference")
+        missing = [k for k in fields if k not in batch] if isinstance(batch, dict) else []
+        if missing:
+            raise KeyError(f"phase-Nash batch is missing fields {missing}; expected {fields} (see stratify)")
+        shapes = {k: tuple(jnp.shape(batch_field(batch, k))) for k in fields}
+        b = shapes["z"][0] if shapes["z"] else 0
+        want = {"z": (b, p, d), "z_next": (b, p, d), "cross_hessian": (b, p, d, d), "score_difference": (b, p, c, d)}
+        for name, shape in want.items():
+            if shapes[name] != shape:
+                raise ValueError(f"phase-Nash batch field {name} must have the stratified shape {shape} "
+                                 f"([rows, |Φ| = {p}, ...], D = {d}, C = {c}); got {shapes[name]}")
 
     def init(key):
         return adapter.init(key, jnp.zeros((1, d), jnp.float32))
@@ -228,6 +277,7 @@ def phase_nash(config: PhaseNashConfig) -> PhaseNash:
         return jax.vmap(jax.jacfwd(lambda row: adapter.apply(phi, row)))(flat).reshape(*z.shape, d)
 
     def utilities(phi, batch):
+        check_batch(batch)
         hessian, delta = pull_back(jacobian(phi, batch_field(batch, "z")), jacobian(phi, batch_field(batch, "z_next")),
                                    batch_field(batch, "cross_hessian"), batch_field(batch, "score_difference"))
         return phase_utilities(hessian, delta, block=config.block, eps=config.hoyer_eps)
