@@ -3,8 +3,8 @@
 Chapters: ``ch3`` (§3.3: every method on Grid2D, FourRooms, Taxi, DoorKey, and the ACF
 ablations of Table 3.3 on DoorKey), ``ch4`` (§4.6:
 on the five toy DBN domains, ACF pretraining plus the six adapter variants of Tables 4.1-4.2 in
-one cell per domain, then the baselines GCL, Markov, DMS, VAE; ``--domains taxi doorkey`` runs
-the Nash-ACF adapters of Table 4.3 on ACF pretrained as in Chapter 3), ``ch5`` (§5.4: CAMP on
+one cell per domain, then the baselines GCL, Markov, DMS, VAE; and the Nash-ACF adapters of
+Table 4.3 on ACF pretrained as in Chapter 3, alone with ``--domains taxi doorkey``), ``ch5`` (§5.4: CAMP on
 Pinball with the MI matrix and planning in imagination against DDQN in the ground MDP, and in full
 mode the Antmaze representation cell; ``--domains pinball antmaze``), ``ch6`` (§6.7: Tables
 6.1-6.2, Taxi with the riding phase, cube-double, cube-triple) and ``all`` (every chapter in
@@ -51,6 +51,8 @@ CHAPTER_MODULES = {"ch5": "actlib.experiments.camp", "ch6": "actlib.experiments.
 CHAPTERS = ("ch3", "ch4", *CHAPTER_MODULES)
 #: Domains whose full run also stores one ACF encoder (``--methods checkpoint``) for Figs. 3.3-3.4.
 CHECKPOINT_DOMAINS = ("taxi", "doorkey")
+#: Chapter 3 domains of Table 4.3 (§4.6.5): Nash-ACF adapters on ACF pretrained as in Chapter 3.
+TABLE_4_3_DOMAINS = ("taxi", "doorkey")
 #: Baselines of §4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
 CH4_BASELINES = ("gcl", "markov", "dms", "vae")
 
@@ -78,7 +80,7 @@ def _ch4_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] 
     from actlib.experiments.nash import make_nash_cell
 
     wanted = tuple(methods or ("nash", *CH4_BASELINES))
-    chosen = tuple(domains or TOY_DBN_DOMAINS)
+    chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     if "nash" in wanted:  # the Nash-ACF cells first: they give ACF and every adapter variant
         for domain in chosen:
             # Table 4.3 (a Chapter 3 domain): the A+T adapter only.
@@ -245,6 +247,48 @@ def _ray_cluster(tasks: dict, workers: int, address: str | None):
 BACKENDS = ("local", "ray")
 
 
+def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
+    """What :func:`run` would do, without running anything: one row per cell.
+
+    Each row has ``chapter``, ``name``, ``status`` (``"stored"``: up to date, skipped by a run;
+    ``"stale"``: stored with another config hash or failing its checksum, rerun;
+    ``"missing"``: never run) and, for stored cells, ``wall_time_s`` and ``created_utc``.
+    """
+    if chapter == "all":
+        return [row for each in CHAPTERS for row in plan(each, mode=mode, domains=domains, methods=methods)]
+    if chapter not in CHAPTERS:
+        raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
+    mode = check_mode(mode)
+    rows = []
+    for cell in _cells(chapter, mode, domains, methods):
+        name = _result_name(cell, mode)
+        row = {"chapter": chapter, "name": name, "status": "missing"}
+        try:
+            record = load_result(name)
+        except FileNotFoundError:
+            pass
+        except ResultIntegrityError:
+            row["status"] = "stale"
+        else:
+            current = record.get("config", {}).get("config_hash") == cell.config_hash
+            row.update(status="stored" if current else "stale", wall_time_s=float(record["wall_time_s"]),
+                       created_utc=record.get("provenance", {}).get("created_utc"))
+        rows.append(row)
+    return rows
+
+
+def _print_plan(rows: list[dict]) -> None:
+    for row in rows:
+        stored = f"{row['wall_time_s'] / 3600:6.2f} h  {row['created_utc']}" if "wall_time_s" in row else ""
+        print(f"{row['chapter']}  {row['status']:<8} {row['name']:<40} {stored}")
+    for chapter in dict.fromkeys(row["chapter"] for row in rows):
+        mine = [row for row in rows if row["chapter"] == chapter]
+        done = [row for row in mine if row["status"] == "stored"]
+        hours = sum(row["wall_time_s"] for row in done) / 3600
+        print(f"{chapter}: {len(done)}/{len(mine)} cell(s) stored and current ({hours:.1f} h of runs), "
+              f"{len(mine) - len(done)} to run")
+
+
 def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = False,
         progress: bool = True, workers: int = 1, backend: str = "local",
         address: str | None = None) -> list[str]:
@@ -334,7 +378,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="local processes, or Ray tasks (optional extra: pip install 'actlib[ray]')")
     parser.add_argument("--ray-address", default=None,
                         help="address of a running Ray cluster (default: RAY_ADDRESS, else a local one)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="list every cell as stored / stale / missing (with stored wall times); run nothing")
     args = parser.parse_args(argv)
+    if args.dry_run:
+        _print_plan(plan(args.chapter, mode=args.mode, domains=args.domains, methods=args.methods))
+        return 0
     if args.ray_address is not None and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
     run(args.chapter, mode=args.mode, domains=args.domains, methods=args.methods, force=args.force,

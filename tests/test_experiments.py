@@ -149,8 +149,8 @@ def test_nash_cell_rejects_bad_settings():
 def test_chapter_4_cells_put_the_nash_cells_first_and_table_4_3_uses_the_full_adapter_only():
     cells = list(reproduce._ch4_cells("quick", None, None))
     names = [c.name for c in cells]
-    assert names[:5] == [f"ch4_{d}_nash" for d in factorization.TOY_DBN_DOMAINS]
-    assert len(names) == 5 * (1 + len(reproduce.CH4_BASELINES))
+    assert names[:7] == [f"ch4_{d}_nash" for d in (*factorization.TOY_DBN_DOMAINS, "taxi", "doorkey")]
+    assert len(names) == 5 * (1 + len(reproduce.CH4_BASELINES)) + 2  # Table 4.3: Nash cells only
     taxi = list(reproduce._ch4_cells("quick", ["taxi"], None))
     assert [c.name for c in taxi] == ["ch4_taxi_nash"] and taxi[0].variants == ("nash_at",)
 
@@ -204,3 +204,21 @@ def test_checkpoint_cells_are_full_mode_only_and_selected_by_name():
     assert all(c.seeds == (0,) for c in reproduce._cells("ch3", "full", ["taxi"], ["checkpoint"]))
     assert reproduce._cells("ch3", "quick", ["taxi"], ["checkpoint"]) == []
     assert not any(c.checkpoint for c in reproduce._cells("ch3", "full", ["taxi"], ["acf"]))
+
+
+def test_dry_run_plan_tells_stored_stale_and_missing_cells_apart(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
+    cell = _tiny()
+    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    assert [r["status"] for r in reproduce.plan("ch3", mode="quick")] == ["missing"]
+    reproduce.run("ch3", mode="quick", progress=False)
+    (row,) = reproduce.plan("ch3", mode="quick")
+    assert row["status"] == "stored" and row["wall_time_s"] > 0 and row["name"] == "ch3_grid2d_acf_quick"
+    cell = _tiny(steps=21)
+    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    assert [r["status"] for r in reproduce.plan("ch3", mode="quick")] == ["stale"]
+    assert reproduce.main(["ch3", "--mode", "quick", "--dry-run"]) == 0
+    assert "0/1 cell(s) stored and current" in capsys.readouterr().out
+    assert (tmp_path / "results" / "ch3_grid2d_acf_quick.json").is_file()  # a dry run writes nothing new
+    with pytest.raises(KeyError, match="unknown chapter"):
+        reproduce.plan("ch9", mode="quick")
