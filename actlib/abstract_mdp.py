@@ -38,11 +38,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib.metrics import _as_index, _finite
+from actlib.train import _check_positive_int
+
 __all__ = ["LatentBatchEnv", "LatentGoal", "LatentOptionEnv", "abstract_state", "abstract_state_dim"]
 
 
 def abstract_state_dim(latent_dim: int, n_options: int) -> int:
     """Length of the vector encoding of ``s̄ = (ẑ, ô, z)``: ``2 d_z + n_options + 1``."""
+    latent_dim, n_options = _check_positive_int("latent_dim", latent_dim), _check_positive_int("n_options", n_options)
     return 2 * latent_dim + n_options + 1
 
 
@@ -57,12 +61,17 @@ def abstract_state(z_prev, option_prev, z, n_options: int) -> np.ndarray:
     Returns:
         ``float32 [2 d_z + n_options + 1]`` (or ``[N, ...]``).
     """
-    z_prev, z = np.asarray(z_prev, np.float32), np.asarray(z, np.float32)
-    if z_prev.shape != z.shape:
-        raise ValueError(f"z_prev {z_prev.shape} and z {z.shape} must have the same shape")
-    option_prev = np.asarray(option_prev)
-    if np.any(option_prev < 0) or np.any(option_prev > n_options):
-        raise ValueError(f"option_prev must be in [0, {n_options}] ({n_options} = o_⊥); got {option_prev}")
+    n_options = _check_positive_int("n_options", n_options)
+    z_prev, z = _finite("z_prev", z_prev, dtype=np.float32), _finite("z", z, dtype=np.float32)
+    if z_prev.shape != z.shape or z.ndim not in (1, 2) or z.shape[-1] == 0:
+        raise ValueError(f"z_prev and z must both be [d_z] or [N, d_z] with d_z >= 1; got {z_prev.shape} and {z.shape}")
+    if np.ndim(option_prev) != z.ndim - 1 or np.shape(option_prev) != z.shape[:-1]:
+        raise ValueError(f"option_prev must be an int (one latent) or int [N] (N latents); got shape "
+                         f"{np.shape(option_prev)} for z of shape {z.shape}")
+    try:
+        option_prev = _as_index("option_prev", option_prev, high=n_options + 1)
+    except ValueError as error:
+        raise ValueError(f"{error} (option_prev = {n_options} stands for o_⊥)") from None
     one_hot = np.eye(n_options + 1, dtype=np.float32)[option_prev]
     return np.concatenate([z_prev, one_hot, z], axis=-1)
 
@@ -77,14 +86,16 @@ class LatentGoal:
     """
 
     def __init__(self, latents, labels, *, k: int = 3):
-        latents = np.asarray(latents, np.float32)
-        labels = np.asarray(labels, bool)
-        if latents.ndim != 2 or labels.shape != (latents.shape[0],):
+        latents = _finite("latents", latents, dtype=np.float32)
+        labels = np.asarray(labels)
+        if latents.ndim != 2 or latents.shape[1] == 0 or labels.shape != (latents.shape[0],):
             raise ValueError(f"need latents [M, d_z] and labels bool [M]; got {latents.shape}, {labels.shape}")
+        if labels.dtype != bool:
+            raise ValueError(f"labels must be a bool array (goal or not); got dtype {labels.dtype}")
         if not labels.any():
             raise ValueError("no labelled goal latent: the goal set G_task was never visited in the data")
-        if not 1 <= k <= latents.shape[0]:
-            raise ValueError(f"k must be in [1, M={latents.shape[0]}]; got {k}")
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= latents.shape[0]:
+            raise ValueError(f"k must be an integer in [1, M={latents.shape[0]}]; got {k!r}")
         self.latents, self.labels, self.k = latents, labels, int(k)
         self._contains = jax.jit(self.contains_fn())
 
@@ -101,15 +112,34 @@ class LatentGoal:
 
     def __call__(self, z) -> np.ndarray:
         """``bool [N]`` (or a bool for one ``[d_z]`` latent): is ``z`` in ``G^φ_task``?"""
-        z = np.asarray(z, np.float32)
+        z = _finite("z", z, dtype=np.float32)
+        if z.ndim not in (1, 2) or z.shape[-1] != self.latents.shape[1]:
+            raise ValueError(f"z must be [d_z] or [N, d_z] with d_z = {self.latents.shape[1]}; got shape {z.shape}")
         single = z.ndim == 1
         out = np.asarray(self._contains(jnp.asarray(z[None] if single else z)))
         return bool(out[0]) if single else out
 
     def with_data(self, latents, labels) -> LatentGoal:
         """A goal model with more labelled latents (e.g. from ground rollouts, Algorithm 3 line 6)."""
-        return LatentGoal(np.concatenate([self.latents, np.asarray(latents, np.float32)]),
-                          np.concatenate([self.labels, np.asarray(labels, bool)]), k=self.k)
+        latents, labels, d = _finite("latents", latents, dtype=np.float32), np.asarray(labels), self.latents.shape[1]
+        if latents.ndim != 2 or latents.shape[1] != d or labels.shape != latents.shape[:1] or labels.dtype != bool:
+            raise ValueError(f"need latents [M, {d}] (the goal model's d_z) and labels bool [M]; got {latents.shape} "
+                             f"and {labels.dtype} {labels.shape}")
+        return LatentGoal(np.concatenate([self.latents, latents]), np.concatenate([self.labels, labels]), k=self.k)
+
+
+def _check_task(model, goal: LatentGoal, *, goal_reward, max_options, mask_threshold, n_envs: int = 1) -> None:
+    """The arguments shared by :class:`LatentOptionEnv` and :class:`LatentBatchEnv`."""
+    _check_positive_int("max_options", max_options)
+    _check_positive_int("n_envs", n_envs)
+    if not isinstance(goal, LatentGoal) or goal.latents.shape[1] != model.config.latent_dim:
+        raise ValueError(f"goal must be a LatentGoal over the model's {model.config.latent_dim}-d latents; got "
+                         f"{type(goal).__name__}" + (f" over {goal.latents.shape[1]}-d latents"
+                                                     if isinstance(goal, LatentGoal) else ""))
+    if not np.isfinite(goal_reward):
+        raise ValueError(f"goal_reward must be finite; got {goal_reward}")
+    if not 0.0 <= mask_threshold <= 1.0:
+        raise ValueError(f"mask_threshold must be a probability in [0, 1]; got {mask_threshold}")
 
 
 def _predictor(model, goal_fn, goal_reward: float, sample: bool, threshold: float):
@@ -136,7 +166,7 @@ def _initial_mask(model, threshold: float):
 
 
 def _check_start(start_latents, latent_dim: int) -> np.ndarray:
-    start = np.asarray(start_latents, np.float32)
+    start = _finite("start_latents", start_latents, dtype=np.float32)
     if start.ndim != 2 or start.shape[1] != latent_dim or start.shape[0] == 0:
         raise ValueError(f"start_latents must be [M, {latent_dim}] with M >= 1; got {start.shape}")
     return start
@@ -172,12 +202,11 @@ class LatentOptionEnv(gym.Env):
     def __init__(self, model, params, start_latents, goal: LatentGoal, *, goal_reward: float = 1.0,
                  max_options: int = 50, sample: bool = True, mask_threshold: float = 0.5,
                  check_mask: bool = True):
+        _check_task(model, goal, goal_reward=goal_reward, max_options=max_options, mask_threshold=mask_threshold)
         self.model, self.params = model, params
         self.n_options = int(model.config.n_options)
         self.latent_dim = int(model.config.latent_dim)
         self.start_latents = _check_start(start_latents, self.latent_dim)
-        if max_options < 1:
-            raise ValueError(f"max_options must be >= 1; got {max_options}")
         self.max_options, self.check_mask = int(max_options), bool(check_mask)
         dim = abstract_state_dim(self.latent_dim, self.n_options)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
@@ -203,9 +232,9 @@ class LatentOptionEnv(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        option = int(action)
-        if not 0 <= option < self.n_options:
-            raise ValueError(f"option must be in [0, {self.n_options}); got {action}")
+        option = int(_as_index("action", action, high=self.n_options)) if np.ndim(action) == 0 else None
+        if option is None:
+            raise ValueError(f"action must be one option index in [0, {self.n_options}); got shape {np.shape(action)}")
         if self.check_mask and not self._mask[option]:
             raise ValueError(f"option {option} is not in the predicted initiation set {self._mask.tolist()}")
         z_prev, option_prev, z = self._state
@@ -229,8 +258,8 @@ class LatentBatchEnv:
     def __init__(self, model, params, start_latents, goal: LatentGoal, *, n_envs: int = 32,
                  goal_reward: float = 1.0, max_options: int = 50, sample: bool = True,
                  mask_threshold: float = 0.5):
-        if n_envs < 1 or max_options < 1:
-            raise ValueError(f"n_envs and max_options must be >= 1; got {n_envs}, {max_options}")
+        _check_task(model, goal, goal_reward=goal_reward, max_options=max_options, mask_threshold=mask_threshold,
+                    n_envs=n_envs)
         self.model, self.params = model, params
         self.n_options = int(model.config.n_options)
         self.latent_dim = int(model.config.latent_dim)
@@ -254,7 +283,9 @@ class LatentBatchEnv:
     def step(self, options):
         from actlib.ddqn import BatchStep
 
-        options = np.array(options, np.int32)  # a copy: the episode state keeps it
+        options = _as_index("options", options, high=self.n_options).astype(np.int32)  # a copy: the state keeps it
+        if options.shape != (self.n_envs,):
+            raise ValueError(f"options must be int [n_envs] = [{self.n_envs}]; got shape {options.shape}")
         key = jax.random.key(int(self._rng.integers(2 ** 31)))
         z_next, reward, duration, at_goal, next_mask = (np.array(a) for a in self._predict(
             self.params, jnp.asarray(self._z_prev), jnp.asarray(self._o_prev), jnp.asarray(self._z),

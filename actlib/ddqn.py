@@ -34,6 +34,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from actlib.methods._config import check_config_numbers
+from actlib.metrics import _as_index, _finite
+from actlib.train import _check_positive_int
+
 __all__ = ["BatchStep", "DDQNConfig", "DDQN", "DDQNState", "GymBatch", "ReplayBuffer", "TrainResult", "ddqn",
            "ddqn_targets", "evaluate", "masked_argmax", "train_ddqn"]
 
@@ -69,11 +73,15 @@ class DDQNConfig:
     huber_delta: float = 1.0
 
     def __post_init__(self):
+        check_config_numbers(self, sizes=("hidden", "batch_size", "buffer_size", "train_every", "target_period",
+                                          "epsilon_decay"))
         if not 0 <= self.gamma < 1:
             raise ValueError(f"gamma must be in [0, 1); got {self.gamma}")
-        for name in ("batch_size", "buffer_size", "train_every", "target_period", "epsilon_decay"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+        for name in ("learning_rate", "huber_delta"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
+        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) or self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be an integer >= 0; got {self.learning_starts!r}")
         if not 0 <= self.epsilon_end <= self.epsilon_start <= 1:
             raise ValueError(f"need 0 <= epsilon_end <= epsilon_start <= 1; got {self.epsilon_end}, {self.epsilon_start}")
 
@@ -118,6 +126,15 @@ def ddqn_targets(q_next_online, q_next_target, reward, duration, terminal, next_
     Returns:
         ``[N]`` targets ``r + (1 − terminal) γ^κ Q_target(s', argmax_{o' ∈ I(s')} Q_online(s', o'))``.
     """
+    shape = jnp.shape(q_next_online)
+    if len(shape) != 2 or jnp.shape(q_next_target) != shape or jnp.shape(next_mask) != shape:
+        raise ValueError(f"q_next_online, q_next_target and next_mask must all be [N, n_options]; got shapes "
+                         f"{shape}, {jnp.shape(q_next_target)} and {jnp.shape(next_mask)}")
+    for name, value in (("reward", reward), ("duration", duration), ("terminal", terminal)):
+        if jnp.shape(value) != shape[:1]:
+            raise ValueError(f"{name} must be [N] = [{shape[0]}]; got shape {jnp.shape(value)}")
+    if not 0 <= gamma <= 1:
+        raise ValueError(f"gamma must be in [0, 1]; got {gamma}")
     best = masked_argmax(q_next_online, next_mask)
     bootstrap = jnp.take_along_axis(q_next_target, best[:, None], axis=1)[:, 0]
     return reward + (1.0 - terminal.astype(jnp.float32)) * gamma ** duration * bootstrap
@@ -131,7 +148,7 @@ class DDQN(NamedTuple):
         init: ``init(key) -> DDQNState``.
         q_values: ``q_values(params, obs [N, d]) -> [N, n_options]``.
         act: ``act(params, obs [B, d], mask [B, n], key, epsilon) -> int [B]`` (jitted; never a
-            masked option).
+            masked option; every row of a concrete ``mask`` must allow one, ``epsilon`` in [0, 1]).
         update: ``update(state, batch) -> (state, loss)`` (jitted); ``batch`` is a dict of
             ``obs, action, reward, duration, next_obs, terminal, next_mask``.
     """
@@ -145,8 +162,7 @@ class DDQN(NamedTuple):
 
 def ddqn(config: DDQNConfig, obs_dim: int, n_options: int) -> DDQN:
     """Build the agent for ``[obs_dim]`` observations and ``n_options`` options."""
-    if obs_dim < 1 or n_options < 1:
-        raise ValueError(f"obs_dim and n_options must be >= 1; got {obs_dim}, {n_options}")
+    obs_dim, n_options = _check_positive_int("obs_dim", obs_dim), _check_positive_int("n_options", n_options)
     net = _QNetwork(tuple(config.hidden), n_options)
     optimizer = optax.adam(config.learning_rate)
 
@@ -157,8 +173,19 @@ def ddqn(config: DDQNConfig, obs_dim: int, n_options: int) -> DDQN:
     def q_values(params, obs):
         return net.apply(params, obs)
 
-    @jax.jit
     def act(params, obs, mask, key, epsilon):
+        if jnp.ndim(obs) != 2 or jnp.shape(obs)[1] != obs_dim or jnp.shape(mask) != (jnp.shape(obs)[0], n_options):
+            raise ValueError(f"act needs obs [B, {obs_dim}] and mask [B, {n_options}]; got shapes {jnp.shape(obs)} "
+                             f"and {jnp.shape(mask)}")
+        if not isinstance(mask, jax.core.Tracer) and not np.asarray(mask).any(axis=-1).all():
+            rows = np.flatnonzero(~np.asarray(mask).any(axis=-1)).tolist()
+            raise ValueError(f"mask allows no option in rows {rows}: every decision needs an executable option")
+        if not isinstance(epsilon, jax.core.Tracer) and not 0 <= float(epsilon) <= 1:
+            raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
+        return _act(params, obs, mask, key, epsilon)
+
+    @jax.jit
+    def _act(params, obs, mask, key, epsilon):
         explore_key, choice_key = jax.random.split(key)
         greedy = masked_argmax(q_values(params, obs), mask)
         random = jax.random.categorical(choice_key, jnp.where(mask, 0.0, -jnp.inf))  # uniform over the mask
@@ -191,8 +218,9 @@ class ReplayBuffer:
     FIELDS = ("obs", "action", "reward", "duration", "next_obs", "terminal", "next_mask")
 
     def __init__(self, capacity: int, obs_dim: int, n_options: int):
-        if capacity < 1:
-            raise ValueError(f"capacity must be >= 1; got {capacity}")
+        capacity, obs_dim, n_options = (_check_positive_int(name, value) for name, value in
+                                        (("capacity", capacity), ("obs_dim", obs_dim), ("n_options", n_options)))
+        self.obs_dim, self.n_options = obs_dim, n_options
         self.capacity, self.size, self._next = int(capacity), 0, 0
         self.data = {"obs": np.zeros((capacity, obs_dim), np.float32), "action": np.zeros(capacity, np.int32),
                      "reward": np.zeros(capacity, np.float32), "duration": np.zeros(capacity, np.float32),
@@ -200,9 +228,25 @@ class ReplayBuffer:
                      "next_mask": np.zeros((capacity, n_options), bool)}
 
     def add(self, obs, action, reward, duration, next_obs, terminal, next_mask) -> None:
-        """Add a batch of ``B`` transitions (every argument has a leading axis ``B``)."""
+        """Add a batch of ``B`` transitions (every argument has a leading axis ``B``).
+
+        Raises:
+            ValueError: naming the argument that is not finite, not of shape ``[B, ...]`` as stored,
+                or (``action``) not an integer in ``[0, n_options)``; nothing is stored then.
+        """
+        action = _as_index("action", action, high=self.n_options)
+        obs, next_obs, reward, duration = (_finite(name, value, dtype=np.float32) for name, value in
+                                           (("obs", obs), ("next_obs", next_obs), ("reward", reward),
+                                            ("duration", duration)))
+        terminal, next_mask = np.asarray(terminal), np.asarray(next_mask)
         values = (obs, action, reward, duration, next_obs, terminal, next_mask)
-        b = len(action)
+        b = len(action) if action.ndim == 1 else -1
+        for name, value in zip(self.FIELDS, values, strict=True):
+            if np.shape(value) != (b, *self.data[name].shape[1:]):
+                raise ValueError(f"{name} must have shape {(b, *self.data[name].shape[1:])} (B from action); got "
+                                 f"{np.shape(value)}")
+            if name in ("terminal", "next_mask") and value.dtype != bool:
+                raise ValueError(f"{name} must be a bool array; got dtype {value.dtype}")
         index = (self._next + np.arange(b)) % self.capacity
         for name, value in zip(self.FIELDS, values, strict=True):
             self.data[name][index] = value
@@ -210,6 +254,7 @@ class ReplayBuffer:
         self.size = min(self.size + b, self.capacity)
 
     def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, np.ndarray]:
+        batch_size = _check_positive_int("batch_size", batch_size)
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self.size, batch_size)
@@ -309,8 +354,9 @@ def train_ddqn(env, agent: DDQN, *, decisions: int, seed: int = 0, state: DDQNSt
         a :class:`TrainResult`.
     """
     c = agent.config
-    if decisions < 1:
-        raise ValueError(f"decisions must be >= 1; got {decisions}")
+    decisions = _check_positive_int("decisions", decisions)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"seed must be an integer; got {seed!r}")
     rng = np.random.default_rng(seed)
     key = jax.random.key(seed)
     if state is None:
@@ -344,6 +390,7 @@ def evaluate(env, agent: DDQN, params, *, seed: int, max_decisions: int = 1_000)
         ``bool [B]``: whether each slot's first episode terminated (reached the goal) within
         ``max_decisions`` options.
     """
+    max_decisions = _check_positive_int("max_decisions", max_decisions)
     obs, mask = env.reset(seed)
     done = np.zeros(env.n_envs, bool)
     success = np.zeros(env.n_envs, bool)

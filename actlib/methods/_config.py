@@ -26,7 +26,8 @@ def check_config_numbers(config, *, sizes: Iterable[str] = ()) -> None:
             raise ValueError(f"{name}.{field.name} must be a finite number; got {value!r}")
     for size in sizes:
         value = getattr(config, size)
-        widths = (value,) if isinstance(value, Integral) else tuple(value)  # () = no hidden layer
+        # () = no hidden layer; a lone number (2.5 too) is one width, refused below unless a positive int
+        widths = tuple(value) if isinstance(value, Iterable) else (value,)
         if any(isinstance(w, bool) or not isinstance(w, Integral) or w < 1 for w in widths):
             raise ValueError(f"{name}.{size} must be a positive integer width or a sequence of them; "
                              f"got {value!r}")
