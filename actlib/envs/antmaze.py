@@ -51,6 +51,7 @@ import numpy as np
 
 from actlib.envs._base import positive_int
 from actlib.envs.options import OptionTransitions
+from actlib.metrics import _finite
 
 __all__ = ["TD3Actor", "load_td3_actor", "actor_forward", "AntmazeConfig", "Antmaze", "AntmazeOptionEnv",
            "collect_antmaze_options", "maze_xy", "OPTION_NAMES", "OPTION_DIRECTIONS", "FACTOR_NAMES"]
@@ -118,11 +119,12 @@ def actor_forward(actor: TD3Actor, obs: np.ndarray, goal: np.ndarray) -> np.ndar
     Returns:
         ``float32 [n, 8]`` (or ``[8]``) actions in ``(-1, 1)``.
     """
-    obs, goal = np.asarray(obs, np.float32), np.asarray(goal, np.float32)  # the input x is float32
+    obs, goal = _finite("obs", obs, dtype=np.float32), _finite("goal", goal, dtype=np.float32)  # x is float32
     single = obs.ndim == 1
+    if obs.shape[-1:] != (29,) or goal.shape[-1:] != (2,) or obs.ndim not in (1, 2) or obs.shape[:-1] != goal.shape[:-1]:
+        raise ValueError(f"actor input must be [obs (29), goal (2)] for one or n states: obs [n, 29] and goal [n, 2] "
+                         f"(or [29] and [2]); got obs {obs.shape}, goal {goal.shape}")
     x = np.concatenate([np.atleast_2d(obs), np.atleast_2d(goal)], axis=1).astype(np.float64)
-    if x.shape[1] != 31:
-        raise ValueError(f"actor input must be [obs (29), goal (2)]; got obs {obs.shape}, goal {goal.shape}")
     h = np.maximum(x @ actor.w1.T + actor.b1, 0.0)
     h = np.maximum(h @ actor.w2.T + actor.b2, 0.0)
     a = np.tanh(h @ actor.w3.T + actor.b3).astype(np.float32)
@@ -131,15 +133,20 @@ def actor_forward(actor: TD3Actor, obs: np.ndarray, goal: np.ndarray) -> np.ndar
 
 def maze_xy(states: np.ndarray) -> np.ndarray:
     """The maze position ``(x, y)`` of 29-d ant states ``[n, 29]`` (their first two entries)."""
-    states = np.asarray(states)
-    if states.shape[-1] != 29:
+    states = _finite("states", states)
+    if states.shape[-1:] != (29,):
         raise ValueError(f"ant states are 29-d; got shape {states.shape}")
     return states[..., :2]
 
 
 def upside_down(qpos: np.ndarray) -> bool:
     """Whether the torso's up axis points down: ``R_zz = 1 − 2 (qx² + qy²) / |q|² < 0``."""
-    q = np.asarray(qpos[3:7], np.float64)
+    qpos = _finite("qpos", qpos)
+    if qpos.ndim != 1 or qpos.size < 7:
+        raise ValueError(f"qpos must be [>= 7] (x, y, z, then the torso quaternion); got shape {qpos.shape}")
+    q = qpos[3:7]
+    if not q @ q > 0:
+        raise ValueError("qpos holds a zero torso quaternion (entries 3:7), which has no orientation")
     return bool(1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) / (q @ q) < 0.0)
 
 
@@ -167,6 +174,8 @@ class AntmazeConfig:
     gamma: float = 0.99
 
     def __post_init__(self):
+        for field in dataclasses.fields(self):
+            _finite(field.name, getattr(self, field.name))
         for name in ("distance", "tolerance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
@@ -175,6 +184,13 @@ class AntmazeConfig:
             raise ValueError(f"gamma must lie in (0, 1]; got {self.gamma}")
         if not self.start_margin >= 0:
             raise ValueError(f"start_margin must be >= 0; got {self.start_margin}")
+
+
+def _check_goal(goal) -> tuple[float, float, float]:
+    g = tuple(float(v) for v in _finite("goal", goal).ravel())
+    if len(g) != 3 or not g[2] > 0:
+        raise ValueError(f"goal must be (x, y, radius) with radius > 0; got {goal!r}")
+    return g  # type: ignore[return-value]
 
 
 class OptionOutcome(NamedTuple):
@@ -214,6 +230,8 @@ class Antmaze:
     def __init__(self, config: AntmazeConfig | None = None, *, actor: TD3Actor | None = None, env_id: str = ENV_ID):
         import mujoco
 
+        if config is not None and not isinstance(config, AntmazeConfig):
+            raise TypeError(f"config must be an AntmazeConfig; got {type(config).__name__}")
         self.config = config if config is not None else AntmazeConfig()
         self.actor = actor if actor is not None else load_td3_actor()
         self.env = _make_ogbench(env_id)
@@ -243,7 +261,9 @@ class Antmaze:
 
     def wall_distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance ``[n]`` from points ``xy [n, 2]`` to the nearest wall block (0 inside one)."""
-        xy = np.atleast_2d(xy)
+        xy = np.atleast_2d(_finite("xy", xy))
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"xy must be [2] or [n, 2]; got shape {np.shape(xy)}")
         dx = np.maximum(np.maximum(self.walls[None, :, 0] - xy[:, None, 0], xy[:, None, 0] - self.walls[None, :, 2]), 0)
         dy = np.maximum(np.maximum(self.walls[None, :, 1] - xy[:, None, 1], xy[:, None, 1] - self.walls[None, :, 3]), 0)
         return np.hypot(dx, dy).min(axis=1)
@@ -260,6 +280,12 @@ class Antmaze:
                     break
             else:  # pragma: no cover - the medium maze has plenty of free floor
                 raise RuntimeError("no free start position found")
+        else:
+            xy = _finite("xy", xy).reshape(-1)
+            x0, y0, x1, y1 = self.bounds
+            if xy.shape != (2,) or not (x0 < xy[0] < x1 and y0 < xy[1] < y1) or self.wall_distance(xy)[0] <= 0:
+                raise ValueError(f"xy must be a maze position (x, y) on the free floor, inside ({x0}, {y0})-({x1}, {y1}) "
+                                 f"and outside every wall block; got {xy.tolist()}")
         qpos = env.init_qpos + rng.uniform(-0.1, 0.1, env.model.nq)
         qvel = env.init_qvel + 0.1 * rng.standard_normal(env.model.nv)
         qpos[:2] = xy
@@ -274,6 +300,10 @@ class Antmaze:
         ``goal``: optional planner goal disk ``(x, y, radius)``; entering it stops the option and adds
         ``γ^i goal_reward``.
         """
+        if isinstance(option, np.ndarray) and option.shape == () and option.dtype.kind in "iu":
+            option = option.item()
+        goal = None if goal is None else _check_goal(goal)
+        _finite("goal_reward", goal_reward)
         if isinstance(option, bool) or not isinstance(option, int | np.integer) or not 0 <= option < len(OPTION_NAMES):
             raise ValueError(f"option must be an integer in [0, {len(OPTION_NAMES)}) ({', '.join(OPTION_NAMES)}); "
                              f"got {option!r}")
@@ -333,22 +363,15 @@ class AntmazeOptionEnv(gym.Env):
     def __init__(self, config: AntmazeConfig | None = None, *, goal=None, goal_reward: float = 0.0,
                  terminate_at_goal: bool = True, max_options: int = 100, probe_initiation: bool = False,
                  actor: TD3Actor | None = None):
+        self.goal = None if goal is None else _check_goal(goal)
+        self.goal_reward = float(_finite("goal_reward", goal_reward))
         self.ant = Antmaze(config, actor=actor)
-        self.goal = None if goal is None else self._check_goal(goal)
-        self.goal_reward = float(goal_reward)
         self.terminate_at_goal = bool(terminate_at_goal)
         self.max_options = positive_int("max_options", max_options)
         self.probe_initiation = bool(probe_initiation)
         self.action_space = gym.spaces.Discrete(len(OPTION_NAMES))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (29,), np.float32)
         self._t = 0
-
-    @staticmethod
-    def _check_goal(goal) -> tuple[float, float, float]:
-        g = tuple(float(v) for v in np.asarray(goal, np.float64).ravel())
-        if len(g) != 3 or not g[2] > 0:
-            raise ValueError(f"goal must be (x, y, radius) with radius > 0; got {goal!r}")
-        return g  # type: ignore[return-value]
 
     def _info(self, obs: np.ndarray) -> dict[str, Any]:
         info = {"state": obs.astype(np.float32), "xy": obs[:2].astype(np.float32)}
@@ -364,8 +387,8 @@ class AntmazeOptionEnv(gym.Env):
         if set(options) - {"xy", "goal"}:
             raise ValueError(f"unknown reset options {sorted(set(options) - {'xy', 'goal'})}; expected 'xy', 'goal'")
         if "goal" in options:
-            self.goal = self._check_goal(options["goal"])
-        xy = None if options.get("xy") is None else np.asarray(options["xy"], np.float64).reshape(2)
+            self.goal = _check_goal(options["goal"])
+        xy = options.get("xy")
         obs = self.ant.reset(self.np_random, xy)
         self._t = 0
         return obs.astype(np.float32), self._info(obs)
@@ -408,6 +431,8 @@ def collect_antmaze_options(n_options_executed: int, *, seed: int, episode_lengt
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise ValueError(f"seed must be an integer; got {seed!r}")
     length = positive_int("episode_length", episode_length)
+    if config is not None and not isinstance(config, AntmazeConfig):
+        raise TypeError(f"config must be an AntmazeConfig; got {type(config).__name__}")
     cfg = config if config is not None else AntmazeConfig()
     if cache:
         from actlib.data import cached_dataset

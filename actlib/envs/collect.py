@@ -34,7 +34,11 @@ def _policy_fn(policy: Policy, n_actions: int) -> Callable[[np.random.Generator,
         return lambda rng, states: rng.integers(0, n_actions, len(states))
     if callable(policy):
         def call(rng, states):
-            return check_actions(np.asarray(policy(rng, states)), n_actions)
+            actions = check_actions(np.asarray(policy(rng, states)), n_actions)
+            if actions.shape != (len(states),):
+                raise ValueError(f"policy(rng, states) must return one action per state, int [{len(states)}]; got "
+                                 f"shape {actions.shape}")
+            return actions
         return call
     probs = np.asarray(policy, dtype=np.float64)
     if probs.shape != (n_actions,) or np.any(probs < 0) or not np.isclose(probs.sum(), 1.0):

@@ -73,6 +73,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from actlib.data import MLPMixing, Transitions, cached_dataset, random_mlp_mixing
+from actlib.envs._base import positive_int
+from actlib.metrics import _as_index, _finite
 
 __all__ = [
     "CUBE_ENVS",
@@ -129,11 +131,13 @@ def _domain(env_name: str) -> tuple[str, int, tuple[float, float]]:
 
 def phase_names(n_cubes: int) -> tuple[str, ...]:
     """``("free", "grasp_cube0", ..., "grasp_cube<n-1>")``: phase ``p`` is named ``phase_names[p]``."""
+    n_cubes = positive_int("n_cubes", n_cubes)
     return ("free",) + tuple(f"grasp_cube{i}" for i in range(n_cubes))
 
 
 def factor_blocks(n_cubes: int) -> dict[str, tuple[int, ...]]:
     """Column blocks of ``state``: ``{"effector": (0, 1, 2), "cube0": (3, 4, 5), ...}``."""
+    n_cubes = positive_int("n_cubes", n_cubes)
     blocks = {"effector": (0, 1, 2)}
     blocks.update({f"cube{i}": tuple(range(3 + 3 * i, 6 + 3 * i)) for i in range(n_cubes)})
     return blocks
@@ -148,7 +152,11 @@ def mixing(env_name: str) -> MLPMixing:
 
 def observe(env_name: str, state: np.ndarray) -> np.ndarray:
     """``obs = mixing((state - centre) * 10)``: ``state`` float ``[N, 3 + 3 n]`` -> float32 ``[N, 12 + 12 n]``."""
-    state = np.asarray(state, np.float32)
+    _, n_cubes, _ = _domain(env_name)
+    state = _finite("state", state, dtype=np.float32)
+    if state.ndim != 2 or state.shape[1] != 3 + 3 * n_cubes:
+        raise ValueError(f"state of {env_name} must be [N, {3 + 3 * n_cubes}] (effector and cube positions); "
+                         f"got shape {state.shape}")
     standardised = (state.reshape(len(state), -1, 3) - XYZ_CENTRE) * XYZ_SCALE
     return np.asarray(mixing(env_name)(standardised.reshape(len(state), -1)), np.float32)
 
@@ -170,7 +178,7 @@ def phase_labels(effector, cubes, contact, *, grasp_radius: float = GRASP_RADIUS
     Returns:
         int32 ``[N]``: 0 for free motion, ``1 + i`` while cube ``i`` is grasped.
     """
-    effector, cubes, contact = np.asarray(effector, float), np.asarray(cubes, float), np.asarray(contact, float)
+    effector, cubes, contact = (_finite(k, x) for k, x in (("effector", effector), ("cubes", cubes), ("contact", contact)))
     if effector.ndim != 2 or effector.shape[1] != 3:
         raise ValueError(f"effector must be [N, 3]; got shape {effector.shape}")
     if cubes.ndim != 3 or cubes.shape[0] != effector.shape[0] or cubes.shape[2] != 3 or cubes.shape[1] < 1:
@@ -179,6 +187,8 @@ def phase_labels(effector, cubes, contact, *, grasp_radius: float = GRASP_RADIUS
         raise ValueError(f"contact must be [N] with N = {effector.shape[0]}; got shape {contact.shape}")
     if not grasp_radius > 0:
         raise ValueError(f"grasp_radius must be > 0; got {grasp_radius}")
+    if not np.isfinite(contact_threshold):
+        raise ValueError(f"contact_threshold must be finite; got {contact_threshold}")
     distance = np.linalg.norm(cubes - effector[:, None, :], axis=-1)  # [N, n_cubes]
     nearest = np.argmin(distance, axis=1)
     held = (contact > contact_threshold) & (distance[np.arange(len(nearest)), nearest] <= grasp_radius)
@@ -197,9 +207,11 @@ def fill_phase_gaps(phase, episode, max_gap: int = MAX_GAP) -> np.ndarray:
     Returns:
         int32 ``[N]`` a copy of ``phase`` with those gaps filled.
     """
-    phase, episode = np.asarray(phase), np.asarray(episode)
+    phase, episode = _as_index("phase", phase), _as_index("episode", episode)
     if phase.ndim != 1 or episode.shape != phase.shape:
         raise ValueError(f"phase and episode must both be [N]; got shapes {phase.shape} and {episode.shape}")
+    if np.any(np.diff(episode) < 0):
+        raise ValueError("episode must be non-decreasing (transitions are stored in episode order)")
     if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer) or max_gap < 0:
         raise ValueError(f"max_gap must be a non-negative integer; got {max_gap!r}")
     out = phase.astype(np.int32).copy()

@@ -63,6 +63,7 @@ import numpy as np
 
 from actlib.envs._base import non_negative, positive_int
 from actlib.envs.options import OptionTransitions
+from actlib.metrics import _finite
 
 __all__ = ["PinballLayout", "parse_layout", "load_layout", "LAYOUTS", "physics_step", "step_reward", "capsule_free",
            "segment_polygon_distance", "point_in_obstacle", "free_positions", "render_observations", "render_picture", "PinballOptionConfig", "initiation", "option_targets",
@@ -150,8 +151,8 @@ def parse_layout(text: str, name: str = "layout") -> PinballLayout:
                 raise ValueError(f"Pinball layout {name!r}, line {lineno}: 'ball' needs one positive radius")
             radius = values[0]
         elif key == "target":
-            if len(values) != 3:
-                raise ValueError(f"Pinball layout {name!r}, line {lineno}: 'target' needs X Y RADIUS")
+            if len(values) != 3 or not values[2] > 0:
+                raise ValueError(f"Pinball layout {name!r}, line {lineno}: 'target' needs X Y RADIUS with RADIUS > 0")
             target = (values[0], values[1], values[2])
         elif key == "start":
             if not values or len(values) % 2:
@@ -161,7 +162,11 @@ def parse_layout(text: str, name: str = "layout") -> PinballLayout:
             if len(values) < 6 or len(values) % 2:
                 raise ValueError(f"Pinball layout {name!r}, line {lineno}: 'polygon' needs at least 3 "
                                  f"vertex pairs x y; got {len(values)} numbers")
-            polygons.append(np.reshape(values, (-1, 2)))
+            vertices = np.reshape(values, (-1, 2))
+            if np.any(np.all(vertices == np.roll(vertices, -1, axis=0), axis=1)):
+                raise ValueError(f"Pinball layout {name!r}, line {lineno}: 'polygon' repeats a vertex (a zero-length "
+                                 f"edge has no direction to bounce off)")
+            polygons.append(vertices)
         else:
             raise ValueError(f"Pinball layout {name!r}, line {lineno}: unknown keyword {key!r} "
                              "(expected ball, target, start or polygon)")
@@ -184,6 +189,8 @@ def load_layout(layout: str | os.PathLike | PinballLayout) -> PinballLayout:
     """
     if isinstance(layout, PinballLayout):
         return layout
+    if not isinstance(layout, str | os.PathLike):
+        raise TypeError(f"layout must be an asset name, a .cfg path or a PinballLayout; got {type(layout).__name__}")
     from actlib import assets
 
     if isinstance(layout, str) and layout in assets.REGISTRY:
@@ -204,6 +211,15 @@ def load_layout(layout: str | os.PathLike | PinballLayout) -> PinballLayout:
 # ------------------------------------------------------------------------------------------------
 # Geometry
 # ------------------------------------------------------------------------------------------------
+def _rows(name: str, x, width: int, *, exact: bool = True, n: int | None = None) -> np.ndarray:
+    """``x`` as a finite float64 ``[n, width]`` array (``[n, >= width]`` unless ``exact``), else a ValueError."""
+    a = _finite(name, x)
+    if a.ndim != 2 or (a.shape[1] != width if exact else a.shape[1] < width) or (n is not None and len(a) != n):
+        rows = "n" if n is None else str(n)
+        raise ValueError(f"{name} must be [{rows}, {width if exact else f'>= {width}'}]; got shape {a.shape}")
+    return a
+
+
 def _point_edge_closest(p: np.ndarray, layout: PinballLayout) -> tuple[np.ndarray, np.ndarray]:
     """Closest points ``[n, E, 2]`` on every edge to points ``p [n, 2]`` and their squared distances ``[n, E]``."""
     a, d = layout.edge_a, layout.edge_b - layout.edge_a
@@ -256,7 +272,8 @@ def segment_polygon_distance(p0: np.ndarray, p1: np.ndarray, layout: PinballLayo
     segment-to-edge distance (exact: a segment that meets no edge and does not start inside a
     polygon lies entirely outside every polygon).
     """
-    p0, p1 = np.asarray(p0, np.float64), np.asarray(p1, np.float64)
+    p0 = _rows("p0", p0, 2)
+    p1 = _rows("p1", p1, 2, n=len(p0))
     dist = _segment_segment_distance(p0[:, None], p1[:, None], layout.edge_a[None], layout.edge_b[None]).min(axis=1)
     return np.where(point_in_obstacle(p0, layout), 0.0, dist)
 
@@ -272,6 +289,7 @@ def capsule_free(p0: np.ndarray, p1: np.ndarray, layout: PinballLayout, radius: 
 
 def free_positions(p: np.ndarray, layout: PinballLayout) -> np.ndarray:
     """Whether a ball centred at ``p [n, 2]`` is inside the board and overlaps no obstacle, ``bool [n]``."""
+    p = _rows("p", p, 2)
     _, dist2 = _point_edge_closest(p, layout)
     inside_board = np.all((p > 0.0) & (p < 1.0), axis=1)
     return inside_board & (dist2.min(axis=1) > layout.ball_radius**2) & ~point_in_obstacle(p, layout)
@@ -294,9 +312,12 @@ def physics_step(layout: PinballLayout, state: np.ndarray, action: np.ndarray, *
     Returns:
         ``(next_state float64 [n, 4], reached_goal bool [n])``.
     """
-    state = np.asarray(state, np.float64)
+    state = _rows("state", state, 4)
+    act = np.clip(_rows("action", action, 2, n=len(state)), -MAX_ACTION, MAX_ACTION)
+    if not (np.isfinite(max_speed) and max_speed > 0):
+        raise ValueError(f"max_speed must be a finite number > 0; got {max_speed}")
+    goal = _check_goal(goal)
     pos, vel = state[:, :2].copy(), state[:, 2:].copy()
-    act = np.clip(np.asarray(action, np.float64), -MAX_ACTION, MAX_ACTION)
     vel = np.clip(vel + act / 5.0, -max_speed, max_speed)
     r = layout.ball_radius
     edge_dir = layout.edge_b - layout.edge_a
@@ -376,7 +397,10 @@ def render_observations(rng: np.random.Generator | None, layout: PinballLayout, 
 
     ``rng`` may be ``None`` only when ``noise_std == 0``.
     """
-    states = np.asarray(states, np.float64)
+    states = _rows("states", states, 2, exact=False)
+    size, noise_std = positive_int("size", size), non_negative("noise_std", noise_std)
+    if noise_std > 0 and not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy Generator when noise_std > 0; got {type(rng).__name__}")
     background = 0.5 * _cached_layer(layout, size)
     alpha = _disk_alpha(states[:, :2], max(layout.ball_radius * size, ball_min_px), size)
     images = background[None] * (1.0 - alpha) + alpha
@@ -427,8 +451,13 @@ class PinballOptionConfig:
     max_action: float = 0.99
 
     def __post_init__(self):
+        for field in dataclasses.fields(self):
+            if getattr(self, field.name) is not None:
+                _finite(field.name, getattr(self, field.name))
         if not self.step > 0:
             raise ValueError(f"step must be > 0; got {self.step}")
+        if not self.max_action > 0:
+            raise ValueError(f"max_action must be > 0; got {self.max_action}")
         if self.tolerance is not None and not self.tolerance > 0:
             raise ValueError(f"tolerance must be > 0 or None; got {self.tolerance}")
         if self.velocity_tolerance is not None and not self.velocity_tolerance > 0:
@@ -452,13 +481,16 @@ def _check_options(options, n_options: int = len(OPTION_NAMES)) -> np.ndarray:
 
 def option_targets(states: np.ndarray, options: np.ndarray, config: PinballOptionConfig) -> np.ndarray:
     """Target positions ``p* = s[:2] + step · d_o``, ``[n, 2]``."""
+    states = _rows("states", states, 2, exact=False)
     options = _check_options(options)
-    return np.asarray(states, np.float64)[:, :2] + config.step * OPTION_DIRECTIONS[options]
+    if options.shape != (len(states),):
+        raise ValueError(f"options must be int [n] = [{len(states)}] (one per state); got shape {options.shape}")
+    return states[:, :2] + config.step * OPTION_DIRECTIONS[options]
 
 
 def initiation(layout: PinballLayout, states: np.ndarray, config: PinballOptionConfig) -> np.ndarray:
     """Initiation sets ``I(s)``, ``bool [n, 4]``: the capsule from ``p`` to each option's target is free."""
-    states = np.asarray(states, np.float64)
+    states = _rows("states", states, 2, exact=False)
     n = len(states)
     p0 = np.repeat(states[:, :2], len(OPTION_NAMES), axis=0)
     p1 = p0 + config.step * np.tile(OPTION_DIRECTIONS, (n, 1))
@@ -511,8 +543,12 @@ def run_options(layout: PinballLayout, states: np.ndarray, options: np.ndarray, 
     ``duration int64 [n]`` (``κ``), ``success bool [n]`` (target reached within ``max_steps``) and
     ``reached_goal bool [n]`` (the ball entered ``goal``; the option stops there).
     """
-    states = np.array(states, np.float64)
+    states = _rows("states", states, 4).copy()
     targets = option_targets(states, options, config)
+    if not 0.0 < gamma <= 1.0:
+        raise ValueError(f"gamma must lie in (0, 1]; got {gamma}")
+    for name, value in (("thrust_cost", thrust_cost), ("step_cost", step_cost), ("goal_reward", goal_reward)):
+        _finite(name, value)
     pid = _pid_init(targets)
     n = len(states)
     running = np.ones(n, bool)
@@ -546,8 +582,8 @@ def run_options(layout: PinballLayout, states: np.ndarray, options: np.ndarray, 
 def _check_goal(goal) -> tuple[float, float, float] | None:
     if goal is None:
         return None
-    g = tuple(float(v) for v in np.asarray(goal, np.float64).ravel())
-    if len(g) != 3 or not g[2] > 0 or not all(np.isfinite(g)):
+    g = tuple(float(v) for v in _finite("goal", goal).ravel())
+    if len(g) != 3 or not g[2] > 0:
         raise ValueError(f"goal must be (x, y, radius) with radius > 0; got {goal!r}")
     return g  # type: ignore[return-value]
 
@@ -590,9 +626,16 @@ class Pinball(gym.Env):
         self.goal = _check_goal(goal) if goal is not None else tuple(self.layout.target)
         self.terminate_at_goal = bool(terminate_at_goal)
         self.max_steps = positive_int("max_steps", max_steps)
+        for name, value in (("max_speed", max_speed), ("thrust_cost", thrust_cost), ("step_cost", step_cost),
+                            ("goal_reward", goal_reward), ("gamma", gamma)):
+            _finite(name, value)
+        if not max_speed > 0:
+            raise ValueError(f"max_speed must be > 0; got {max_speed}")
         self.max_speed = float(max_speed)
         self.thrust_cost, self.step_cost = float(thrust_cost), float(step_cost)
         self.goal_reward = float(goal_reward)
+        if options is not None and not isinstance(options, PinballOptionConfig):
+            raise TypeError(f"options must be a PinballOptionConfig; got {type(options).__name__}")
         self.option_config = options if options is not None else PinballOptionConfig()
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must lie in (0, 1]; got {gamma}")
@@ -607,6 +650,7 @@ class Pinball(gym.Env):
     def sample_free_states(self, rng: np.random.Generator, n: int, *, require_option: bool = True) -> np.ndarray:
         """``n`` exploring starts ``float64 [n, 4]``: uniform free positions, zero velocity (and, if
         ``require_option``, at least one option can be initiated there)."""
+        n = positive_int("n", n)
         out = np.empty((0, 4))
         for _ in range(1000):
             p = rng.uniform(0.0, 1.0, (max(2 * n, 64), 2))
@@ -641,8 +685,8 @@ class Pinball(gym.Env):
         if "goal" in options:
             self.goal = _check_goal(options["goal"])
         if options.get("state") is not None:
-            state = np.asarray(options["state"], np.float64).reshape(-1)
-            if state.shape != (4,) or not np.all(np.isfinite(state)):
+            state = _finite("state", options["state"]).reshape(-1)
+            if state.shape != (4,):
                 raise ValueError(f"state must be (x, y, vx, vy); got {options['state']!r}")
             if not free_positions(state[None, :2], self.layout)[0]:
                 raise ValueError(f"start position {tuple(state[:2])} overlaps an obstacle or leaves the board")
@@ -655,8 +699,8 @@ class Pinball(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, np.float64)
-        if action.shape != (2,) or not np.all(np.isfinite(action)):
+        action = _finite("action", action)
+        if action.shape != (2,):
             raise ValueError(f"action must be a finite (Δvx, Δvy) pair in [-1, 1]^2; got {action!r}")
         nxt, hit = physics_step(self.layout, self._state[None], action[None], max_speed=self.max_speed, goal=self.goal)
         self._state = nxt[0]
@@ -744,6 +788,8 @@ def collect_pinball_options(n_options_executed: int, *, seed: int, layout: str |
     n = positive_int("n_options_executed", n_options_executed)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise ValueError(f"seed must be an integer; got {seed!r}")
+    if options is not None and not isinstance(options, PinballOptionConfig):
+        raise TypeError(f"options must be a PinballOptionConfig; got {type(options).__name__}")
     config = options if options is not None else PinballOptionConfig()
     kwargs = dict(layout=layout, episode_length=episode_length, n_envs=n_envs, obs_size=obs_size, noise_std=noise_std,
                   gamma=gamma, options=config, max_speed=max_speed, thrust_cost=thrust_cost, step_cost=step_cost)
