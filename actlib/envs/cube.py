@@ -604,6 +604,10 @@ def collect_cube(env_name: str, n_steps: int, *, seed: int, action_noise: float 
         raise ValueError(f"action_noise must be >= 0; got {action_noise}")
     if not 0.0 <= float(p_random_action) <= 1.0:
         raise ValueError(f"p_random_action must be in [0, 1]; got {p_random_action}")
+    if not (np.isfinite(grasp_radius) and grasp_radius > 0):  # the phase rule runs after the simulation
+        raise ValueError(f"grasp_radius must be a finite number > 0; got {grasp_radius}")
+    if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer) or max_gap < 0:
+        raise ValueError(f"max_gap must be a non-negative integer; got {max_gap!r}")
     kwargs = dict(seed=int(seed), action_noise=float(action_noise), p_random_action=float(p_random_action),
                   episode_steps=int(episode_steps), grasp_radius=float(grasp_radius), max_gap=int(max_gap))
     if not cache:

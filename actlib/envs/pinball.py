@@ -398,7 +398,7 @@ def render_observations(rng: np.random.Generator | None, layout: PinballLayout, 
     ``rng`` may be ``None`` only when ``noise_std == 0``.
     """
     states = _rows("states", states, 2, exact=False)
-    size, noise_std = positive_int("size", size), non_negative("noise_std", noise_std)
+    size, noise_std = positive_int("size", size), non_negative("noise_std", _finite("noise_std", noise_std))
     if noise_std > 0 and not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy Generator when noise_std > 0; got {type(rng).__name__}")
     background = 0.5 * _cached_layer(layout, size)
@@ -621,8 +621,8 @@ class Pinball(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         self.layout = load_layout(layout)
         self.obs_size = positive_int("obs_size", obs_size)
-        self.noise_std = non_negative("noise_std", noise_std)
-        self.ball_min_px = non_negative("ball_min_px", ball_min_px)
+        self.noise_std = non_negative("noise_std", _finite("noise_std", noise_std))
+        self.ball_min_px = non_negative("ball_min_px", _finite("ball_min_px", ball_min_px))
         self.goal = _check_goal(goal) if goal is not None else tuple(self.layout.target)
         self.terminate_at_goal = bool(terminate_at_goal)
         self.max_steps = positive_int("max_steps", max_steps)
