@@ -1,30 +1,56 @@
-"""Benchmarks of the library's hot paths: ``python -m actlib.bench [--repeats 3]``.
+"""Benchmarks of the library's hot paths: ``python -m actlib.bench [--repeats 3] [--only NAME ...]``.
 
 Each figure is the median over ``--repeats`` timed runs after one warm-up run (which pays the JIT
-compilation, reported separately). Figures, not assertions: tests never time anything.
+compilation, reported separately where it matters). Figures, not assertions: tests never time
+anything. ``--only`` runs the named benchmarks (:data:`BENCHMARKS`) instead of all of them; the
+output is one table (benchmark | figure | unit or note), every ratio computed in the same run.
 
-* ``fit`` throughput: steps/s and samples/s of a 64→256→256→10 flax.linen MLP, batch 256, AdamW,
-  and the achieved FLOP/s against a plain ``jnp.dot`` of the same shapes on the same machine.
-* ``r2_matrix``: seconds for K = 10 latents × 10 factors, N = 10,000 samples (the default MLP
-  regressor, all 100 regressors trained together).
-* ACF training throughput (transitions/s) on the pixels of Grid2D, Taxi and DoorKey, with the
-  quick-mode settings of Chapter 3 (batch 128, 32 InfoNCE candidates), and the FLOP/s the ACF
-  step achieves (XLA's own FLOP count of the compiled step) against the ``jnp.dot`` ceiling.
-* Seeds: 5 seeds of ACF on Grid2D trained at once under ``jax.vmap`` (``fit(seeds=...)``) against
-  5 single-seed runs one after the other (steady-state step time, compilation excluded).
-* Nash-ACF (Chapter 4) on ``dbn_lower_triangular``: one adapter step (batch 256, the default
-  linear adapter and a 2-layer coupling adapter) relative to one ACF step on the same domain, and
-  the one-off cost of the frozen-energy signals (cross-Hessians and score differences).
+* ``fit``: steps/s and samples/s of a 64→256→256→10 flax.linen MLP, batch 256, AdamW, and the
+  achieved FLOP/s against a plain ``jnp.dot`` of the same shapes on the same machine.
+* ``r2``: :func:`actlib.metrics.r2_matrix`, K = 10 latents × 10 factors, N = 10,000 samples (the
+  default MLP regressor, all 100 regressors trained together).
+* Training throughput (transitions/s = batch / seconds of one step) of one jitted training step
+  (gradient + AdamW update on a fixed minibatch, the step :func:`actlib.train.fit` scans over;
+  compilation excluded; each timed run is as many steps as take about half a second, 3 to 50),
+  at the batch size and network widths of the *quick* and the *full* cell of each experiment. Where a full cell trains the very same step as the quick one (same batch,
+  same widths; it only has more data and more steps) the step is timed once and the full row
+  says so.
+
+  - ``acf``: ACF on the pixels of Grid2D, Taxi and DoorKey (Chapter 3's cells: batch 128, 32
+    InfoNCE candidates), and the FLOP/s the step achieves (XLA's own FLOP count of the compiled
+    step) against the ``jnp.dot`` ceiling of ``fit``.
+  - ``camp``: CAMP on Chapter 5's Pinball option data (32×32 noisy pixels, the MLP encoder of
+    :class:`actlib.experiments.camp.CAMPCell`, batch 128).
+  - ``nms``: NMS-ACF energies on Chapter 6's cube-double segments (Table 6.2's cell: batch 128;
+    κ ∈ {1, 5} in quick mode, {1, 5, 10} in full mode, so the action sequences are 5 or 10 long).
+
+  The step sees one fixed minibatch, so only the shapes of the data matter: every mode uses the
+  quick cell's dataset (cached after its first collection).
+* ``seeds``: 5 seeds of ACF on Grid2D trained at once under ``jax.vmap`` (``fit(seeds=...)``)
+  against 5 single-seed steps one after the other (steady-state step time).
+* ``nash``: Nash-ACF (Chapter 4) on ``dbn_lower_triangular``: one adapter step (batch 256, the
+  default linear adapter and a 2-layer coupling adapter) relative to one ACF step on the same
+  domain, and the one-off cost of the frozen-energy signals (cross-Hessians, score differences).
+* ``metrics``: seconds of :func:`actlib.metrics.r2_matrix` (MLP regressors) and
+  :func:`actlib.metrics.mi_matrix` (k-NN estimator) against N (1k, 4k, 16k at K = 10) and against
+  K (4, 8, 16 at N = 4k; K latents × K factors), and the growth exponent fitted in the same run:
+  the least-squares slope of log seconds against log N (or log K). It is NaN where the change
+  from the smallest to the largest size is within the spread of the repeats (timing noise).
+  ``mi_matrix`` compiles nothing, so it gets no warm-up run at each size (one tiny call first
+  pays scikit-learn's import); ``r2_matrix`` compiles once per shape, in the warm-up run.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
@@ -33,17 +59,32 @@ import numpy as np
 
 from actlib.train import fit
 
+#: Names ``--only`` accepts, in the order the table prints them.
+BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "nash", "metrics")
+#: Cell budgets every throughput benchmark covers (:mod:`actlib.config`).
+MODES = ("quick", "full")
+#: Chapter 3 domains of the ``acf`` benchmark.
+ACF_DOMAINS = ("grid2d", "taxi", "doorkey")
 
-def _median_time(run: Callable[[], object], repeats: int) -> tuple[float, float]:
-    """(first call seconds, median of ``repeats`` later calls)."""
-    start = time.perf_counter()
-    jax.block_until_ready(run())
-    first = time.perf_counter() - start
+
+def _timed_runs(run: Callable[[], object], repeats: int, warmup: bool = True) -> tuple[float, list[float]]:
+    """(seconds of a warm-up call, NaN without one; seconds of each of ``repeats`` later calls)."""
+    first = float("nan")
+    if warmup:
+        start = time.perf_counter()
+        jax.block_until_ready(run())
+        first = time.perf_counter() - start
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         jax.block_until_ready(run())
         times.append(time.perf_counter() - start)
+    return first, times
+
+
+def _median_time(run: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """(first call seconds, median of ``repeats`` later calls)."""
+    first, times = _timed_runs(run, repeats)
     return first, statistics.median(times)
 
 
@@ -97,53 +138,9 @@ def bench_r2(repeats: int, n: int = 10_000, k: int = 10) -> dict[str, float]:
     return {"r2_first_call_s": first, "r2_median_s": median}
 
 
-def bench_acf(repeats: int, domain: str, steps: int = 200, batch: int = 128) -> dict[str, float]:
-    from actlib.envs import collect
-    from actlib.experiments.factorization import DOMAINS, make_cell
-    from actlib.methods.acf import ACFConfig, acf, observation_mean
-
-    data = collect(domain, 4_096, seed=0)
-    cell = make_cell(domain, "acf", mode="quick")
-    method = acf(ACFConfig(n_factors=DOMAINS[domain], n_actions=int(data.action.max()) + 1,
-                           **dict(cell.method_config)), data.obs.shape[1:],
-                 input_mean=observation_mean(data.obs))
-    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
-
-    per_step = _per_step_seconds(lambda n: lambda: fit(method.loss, method.init, arrays, steps=n, batch_size=batch,
-                                                       chunk_size=n, progress=False).params, steps, repeats)
-    flops = _step_flops(method.loss, method.init, arrays, batch)
-    return {"steps_per_s": 1 / per_step, "transitions_per_s": batch / per_step,
-            "gflops": flops / per_step / 1e9}
-
-
-def bench_seeds(repeats: int, domain: str = "grid2d", n_seeds: int = 5,
-                batch: int = 128) -> dict[str, float]:
-    """Seconds per training step: ``n_seeds`` seeds under one ``vmap`` vs one seed, times n_seeds."""
-    from actlib.envs import collect
-    from actlib.experiments.factorization import DOMAINS, make_cell
-    from actlib.methods.acf import ACFConfig, acf, observation_mean
-
-    data = collect(domain, 4_096, seed=0)
-    cell = make_cell(domain, "acf", mode="quick")
-    method = acf(ACFConfig(n_factors=DOMAINS[domain], n_actions=int(data.action.max()) + 1,
-                           **dict(cell.method_config)), data.obs.shape[1:],
-                 input_mean=observation_mean(data.obs))
-    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
-    one = _step_seconds(method.loss, method.init, arrays, batch, repeats)
-    together = _step_seconds(method.loss, method.init, arrays, batch, repeats, n_seeds=n_seeds)
-    return {"sequential_step_s": n_seeds * one, "vmap_step_s": together,
-            "speedup": n_seeds * one / together, "n_seeds": n_seeds}
-
-
-def _per_step_seconds(make_run: Callable[[int], Callable[[], object]], steps: int, repeats: int) -> float:
-    # Each fit call compiles its own step; the difference of a 2S-step and an S-step run is the
-    # time of S steps alone.
-    # NaN when timing noise swamps the difference (too few steps for this machine's load).
-    _, short = _median_time(make_run(steps), repeats)
-    _, long = _median_time(make_run(2 * steps), repeats)
-    return (long - short) / steps if long > short else float("nan")
-
-
+# ------------------------------------------------------------------------------------------------
+# One training step: the builder every throughput benchmark shares
+# ------------------------------------------------------------------------------------------------
 def _training_step(loss_fn, data, batch_size: int):
     """``(step, optimizer)``: one gradient + AdamW update on the fixed minibatch ``data[:batch_size]``,
     the same step that :func:`actlib.train.fit` scans over (not jitted)."""
@@ -151,6 +148,9 @@ def _training_step(loss_fn, data, batch_size: int):
 
     from actlib.train import default_optimizer
 
+    rows = {int(np.shape(x)[0]) for x in jax.tree_util.tree_leaves(data)}
+    if min(rows) < batch_size:
+        raise ValueError(f"a training step of batch {batch_size} needs at least that many rows; data has {min(rows)}")
     optimizer = default_optimizer()
     batch = jax.tree_util.tree_map(lambda x: jnp.asarray(x[:batch_size]), data)
 
@@ -162,114 +162,442 @@ def _training_step(loss_fn, data, batch_size: int):
     return step, optimizer
 
 
-def _step_flops(loss_fn, init_fn, data, batch_size: int) -> float:
-    """XLA's FLOP count of one compiled training step (gradient + AdamW update) at ``batch_size``."""
-    step, optimizer = _training_step(loss_fn, data, batch_size)
-    params = init_fn(jax.random.key(0))
-    compiled = jax.jit(step).lower(params, optimizer.init(params), jax.random.key(0)).compile()
-    analysis = compiled.cost_analysis()
-    if isinstance(analysis, list | tuple):  # older JAX: one dict per device
-        analysis = analysis[0]
-    return float(analysis["flops"])
+class _CompiledStep(NamedTuple):
+    """A compiled training step with the parameters and optimiser state it starts from."""
+
+    executable: Any
+    params: Any
+    state: Any
+    key_of: Callable[[int], Any]
+
+    def flops(self) -> float:
+        """XLA's FLOP count of one step."""
+        analysis = self.executable.cost_analysis()
+        if isinstance(analysis, list | tuple):  # older JAX: one dict per device
+            analysis = analysis[0]
+        return float(analysis["flops"])
+
+    def seconds(self, repeats: int, iters: int | None = None, run_s: float = 0.5) -> float:
+        """Median over ``repeats`` runs (after a warm-up run) of ``iters`` steps, per step.
+
+        ``iters=None``: as many steps as take about ``run_s`` seconds (judged from the fastest of
+        three single steps), between 3 and 50.
+        """
+        if iters is None:
+            p, s_ = self.executable(self.params, self.state, self.key_of(0))
+            single = []
+            for i in range(3):
+                start = time.perf_counter()
+                p, s_ = jax.block_until_ready(self.executable(p, s_, self.key_of(i)))
+                single.append(time.perf_counter() - start)
+            iters = int(np.clip(round(run_s / min(single)), 3, 50))
+
+        def run():
+            p, s_ = self.params, self.state
+            for i in range(iters):
+                p, s_ = self.executable(p, s_, self.key_of(i))
+            return jax.block_until_ready(p)
+
+        _, median = _median_time(run, repeats)
+        return median / iters
 
 
-def _step_seconds(loss_fn, init_fn, data, batch_size: int, repeats: int, iters: int = 50,
+def _run_once(fn, *args):
+    """``fn(*args)`` for a function called once and never timed (a model's initialisation):
+    jitted with XLA's backend optimisation off. Op by op, a flax init compiles every op on its own,
+    and fully optimised its compilation took longer than the training step's; the values are the
+    same either way."""
+    lowered = jax.jit(fn).lower(*args)
+    return lowered.compile(compiler_options={"xla_backend_optimization_level": 0})(*args)
+
+
+def _compile_step(loss_fn, init_fn, data, batch_size: int, n_seeds: int | None = None,
+                  compiler_options: dict[str, Any] | None = None) -> _CompiledStep:
+    """Compile :func:`_training_step` (ahead of time, so no timed run pays for it). With
+    ``n_seeds``, one step of that many independently initialised models under ``jax.vmap``.
+    ``compiler_options``: XLA options of the step (tests turn the backend optimisation off to
+    compile faster; the figures are then not the library's)."""
+    single, optimizer = _training_step(loss_fn, data, batch_size)
+    if n_seeds is None:
+        params = _run_once(init_fn, jax.random.key(0))
+        step, state = single, _run_once(optimizer.init, params)
+        key_of = jax.random.key
+    else:
+        params = _run_once(jax.vmap(init_fn), jax.random.split(jax.random.key(0), n_seeds))
+        step, state = jax.vmap(single), _run_once(jax.vmap(optimizer.init), params)
+        key_of = lambda i: jax.random.split(jax.random.key(i), n_seeds)  # noqa: E731
+    executable = jax.jit(step).lower(params, state, key_of(0)).compile(compiler_options)
+    return _CompiledStep(executable, params, state, key_of)
+
+
+def _step_seconds(loss_fn, init_fn, data, batch_size: int, repeats: int, iters: int | None = None,
                   n_seeds: int | None = None) -> float:
     """Median seconds of one jitted training step (gradient + AdamW update) on a fixed minibatch,
     excluding compilation: the same step that :func:`actlib.train.fit` scans over. With
     ``n_seeds``, one step of that many independently initialised models under ``jax.vmap``."""
-    single, optimizer = _training_step(loss_fn, data, batch_size)
-    if n_seeds is None:
-        params = init_fn(jax.random.key(0))
-        step, state = jax.jit(single), optimizer.init(params)
-        key_of = jax.random.key
-    else:
-        params = jax.vmap(init_fn)(jax.random.split(jax.random.key(0), n_seeds))
-        step, state = jax.jit(jax.vmap(single)), jax.vmap(optimizer.init)(params)
-        key_of = lambda i: jax.random.split(jax.random.key(i), n_seeds)  # noqa: E731
-
-    def run():
-        p, s_ = params, state
-        for i in range(iters):
-            p, s_ = step(p, s_, key_of(i))
-        return jax.block_until_ready(p)
-
-    _, median = _median_time(run, repeats)
-    return median / iters
+    return _compile_step(loss_fn, init_fn, data, batch_size, n_seeds).seconds(repeats, iters)
 
 
-def bench_nash(repeats: int, domain: str = "dbn_lower_triangular") -> dict[str, float]:
+class _StepCase(NamedTuple):
+    """One method's training step at one cell's sizes: what :func:`_throughput` times."""
+
+    method: Any          # the method's NamedTuple (``loss``, ``init``, ...)
+    config: Any          # its config dataclass: with the batch and the data shapes, what the step costs
+    data: dict[str, np.ndarray]
+    batch_size: int
+
+    def shapes(self) -> tuple:
+        """Everything the step's cost depends on (the data's row count is not: the step sees
+        ``batch_size`` rows)."""
+        fields = tuple((k, np.shape(v)[1:], np.asarray(v).dtype.str) for k, v in sorted(self.data.items()))
+        return self.batch_size, repr(self.config), fields
+
+
+def _throughput(build: Callable[[str], _StepCase], repeats: int, *, modes: Sequence[str] = MODES,
+                iters: int | None = None, flops: bool = False,
+                compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """Per mode: ``step_s``, ``transitions_per_s`` (batch / step seconds), ``batch_size``,
+    ``gflops`` (with ``flops``) and ``same_as``: the earlier mode whose step has exactly the same
+    shapes and settings (then it is not timed again), or None."""
+    out: dict[str, dict[str, Any]] = {}
+    timed: dict[tuple, str] = {}
+    for mode in modes:
+        case = build(mode)
+        key = case.shapes()
+        if key in timed:
+            out[mode] = {**out[timed[key]], "same_as": timed[key]}
+            continue
+        compiled = _compile_step(case.method.loss, case.method.init, case.data, case.batch_size,
+                                 compiler_options=compiler_options)
+        seconds = compiled.seconds(repeats, iters)
+        figures = {"step_s": seconds, "transitions_per_s": case.batch_size / seconds,
+                   "batch_size": case.batch_size, "same_as": None}
+        if flops:
+            figures["gflops"] = compiled.flops() / seconds / 1e9
+        out[mode], timed[key] = figures, mode
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# The methods' steps at their cells' sizes
+# ------------------------------------------------------------------------------------------------
+def _acf_case(domain: str, mode: str, n: int = 4_096, batch: int | None = None,
+              overrides: dict[str, Any] | None = None) -> _StepCase:
+    """ACF at the batch and settings of Chapter 3's (or 4's, for the toy DBNs) ``mode`` cell,
+    on ``n`` transitions collected as the cell collects them. ``batch`` and ``overrides``
+    (:class:`ACFConfig` settings) replace the cell's, for tiny test sizes."""
     from actlib.envs import collect
-    from actlib.experiments.factorization import TOY_DBN_DOMAINS, make_cell
+    from actlib.experiments.factorization import DOMAINS, TOY_DBN_DOMAINS, make_cell
     from actlib.methods.acf import ACFConfig, acf, observation_mean
+
+    cell = make_cell(domain, "acf", mode=mode)
+    data = collect(domain, n, seed=cell.data_seed)
+    config = ACFConfig(n_factors={**DOMAINS, **TOY_DBN_DOMAINS}[domain], n_actions=int(data.action.max()) + 1,
+                       **{**dict(cell.method_config), **(overrides or {})})
+    method = acf(config, data.obs.shape[1:], input_mean=observation_mean(data.obs))
+    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
+    return _StepCase(method, config, arrays, batch or cell.batch_size)
+
+
+def _camp_case(mode: str, n: int | None = None, batch: int | None = None,
+               overrides: dict[str, Any] | None = None) -> _StepCase:
+    """CAMP as :func:`actlib.experiments.camp.run_cell` builds it for the Pinball cell of ``mode``,
+    on ``n`` option executions (default: the quick cell's dataset); ``overrides``:
+    :class:`CAMPConfig` settings."""
+    from actlib.experiments.camp import _collect, make_cell
+    from actlib.methods.camp import CAMPConfig, camp, camp_batches
+
+    cell = make_cell("pinball", mode=mode)
+    data = _collect(cell, n or make_cell("pinball", mode="quick").n_data, cell.data_seed)
+    config = CAMPConfig(latent_dim=cell.latent_dim, n_options=data.n_options, noise_std=cell.noise_std,
+                        encoder=cell.encoder, **(overrides or {}))
+    arrays = camp_batches(data)
+    arrays["reward"] = arrays["reward"] * np.float32(cell.reward_scale)
+    method = camp(config, data.obs_shape, input_mean=data.obs.mean(0))
+    return _StepCase(method, config, arrays, batch or cell.batch_size)
+
+
+def _nms_case(env_name: str, mode: str, n: int | None = None, batch: int | None = None,
+              overrides: dict[str, Any] | None = None) -> _StepCase:
+    """NMS-ACF energies as Chapter 6's cube cell of ``mode`` trains them (its κ set, batch and
+    model settings), on the segments of ``n`` collected steps (default: the quick cell's);
+    ``overrides``: :class:`NMSACFConfig` settings."""
+    from actlib.envs.cube import collect_cube, phase_names
+    from actlib.experiments.nms import _cube_batch, _cube_cell
+    from actlib.methods.nms_acf import NMSACFConfig, nms_acf
+
+    cell = _cube_cell(env_name, mode)
+    data = collect_cube(env_name, n or _cube_cell(env_name, "quick").n_train, seed=cell.data_seed)
+    arrays, _ = _cube_batch(data, cell.kappas)
+    config = NMSACFConfig(n_factors=len(data.factor_blocks), block=3, action_dim=arrays["action"].shape[-1],
+                          max_steps=max(cell.kappas), n_phases=len(phase_names(len(data.factor_blocks) - 1)),
+                          **{**dict(cell.model_config), **(overrides or {})})
+    return _StepCase(nms_acf(config, arrays["obs"].shape[1]), config, arrays, batch or cell.batch_size)
+
+
+def bench_acf(repeats: int, domain: str, *, modes: Sequence[str] = MODES, n: int = 4_096,
+              batch: int | None = None, overrides: dict[str, Any] | None = None, iters: int | None = None,
+              compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """ACF's training throughput on ``domain`` per mode, with the achieved GFLOP/s.
+
+    ``n`` transitions; ``batch``, ``overrides`` (config settings), ``iters`` (steps per timed run)
+    and ``compiler_options`` (:func:`_compile_step`) replace the cells' for tiny test sizes; the
+    same holds for :func:`bench_camp` and :func:`bench_nms`."""
+    return _throughput(lambda mode: _acf_case(domain, mode, n, batch, overrides), repeats, modes=modes, iters=iters,
+                       flops=True, compiler_options=compiler_options)
+
+
+def bench_camp(repeats: int, *, modes: Sequence[str] = MODES, n: int | None = None,
+               batch: int | None = None, overrides: dict[str, Any] | None = None, iters: int | None = None,
+               compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """CAMP's training throughput on Pinball option data per mode (``n`` option executions)."""
+    return _throughput(lambda mode: _camp_case(mode, n, batch, overrides), repeats, modes=modes, iters=iters,
+                       compiler_options=compiler_options)
+
+
+def bench_nms(repeats: int, env_name: str = "cube-double", *, modes: Sequence[str] = MODES,
+              n: int | None = None, batch: int | None = None, overrides: dict[str, Any] | None = None,
+              iters: int | None = None, compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """NMS-ACF's training throughput on ``env_name`` segments per mode (``n`` collected steps)."""
+    return _throughput(lambda mode: _nms_case(env_name, mode, n, batch, overrides), repeats, modes=modes, iters=iters,
+                       compiler_options=compiler_options)
+
+
+def bench_seeds(repeats: int, domain: str = "grid2d", n_seeds: int = 5, batch: int = 128,
+                n: int = 4_096, iters: int | None = None) -> dict[str, float]:
+    """Seconds per training step: ``n_seeds`` seeds under one ``vmap`` vs one seed, times n_seeds."""
+    case = _acf_case(domain, "quick", n, batch)
+    one = _step_seconds(case.method.loss, case.method.init, case.data, batch, repeats, iters)
+    together = _step_seconds(case.method.loss, case.method.init, case.data, batch, repeats, iters, n_seeds=n_seeds)
+    return {"sequential_step_s": n_seeds * one, "vmap_step_s": together,
+            "speedup": n_seeds * one / together, "n_seeds": n_seeds}
+
+
+def bench_nash(repeats: int, domain: str = "dbn_lower_triangular", n: int = 8_192,
+               iters: int | None = None) -> dict[str, float]:
     from actlib.methods.nash_acf import NashACFConfig, nash_acf, sparsity_signals
 
-    data = collect(domain, 8_192, seed=0)
-    n_actions = int(data.action.max()) + 1
-    cell = make_cell(domain, "acf", mode="quick")
-    pretrain = acf(ACFConfig(n_factors=TOY_DBN_DOMAINS[domain], n_actions=n_actions, **dict(cell.method_config)),
-                   data.obs.shape[1:], input_mean=observation_mean(data.obs))
-    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
-    figures = {"acf_step_s": _step_seconds(pretrain.loss, pretrain.init, arrays, 128, repeats)}
-    params = pretrain.init(jax.random.key(0))
-    z, z_next = pretrain.encode(params, data.obs), pretrain.encode(params, data.next_obs)
+    case = _acf_case(domain, "quick", n)
+    pretrain, arrays = case.method, case.data
+    n_actions, n_factors = pretrain.config.n_actions, pretrain.config.n_factors
+    figures = {"acf_step_s": _step_seconds(pretrain.loss, pretrain.init, arrays, case.batch_size, repeats, iters)}
+    params = _run_once(pretrain.init, jax.random.key(0))
+    z, z_next = pretrain.encode(params, arrays["obs"]), pretrain.encode(params, arrays["next_obs"])
 
     def signals():
-        out = sparsity_signals(pretrain.energy, params, z, data.action, z_next, n_actions=n_actions)
+        out = sparsity_signals(pretrain.energy, params, z, arrays["action"], z_next, n_actions=n_actions)
         return jax.block_until_ready(out.cross_hessian)
 
     _, signals_s = _median_time(signals, repeats)
-    figures["signals_per_transition_s"] = signals_s / len(data)
-    signal_arrays = sparsity_signals(pretrain.energy, params, z, data.action, z_next, n_actions=n_actions)._asdict()
+    figures["signals_per_transition_s"] = signals_s / len(z)
+    signal_arrays = sparsity_signals(pretrain.energy, params, z, arrays["action"], z_next,
+                                     n_actions=n_actions)._asdict()
     for layers in (0, 2):
-        method = nash_acf(NashACFConfig(TOY_DBN_DOMAINS[domain], n_actions, adapter_layers=layers, adapter_hidden=32))
-        figures[f"adapter{layers}_step_s"] = _step_seconds(method.loss, method.init, signal_arrays, 256, repeats)
+        method = nash_acf(NashACFConfig(n_factors, n_actions, adapter_layers=layers, adapter_hidden=32))
+        figures[f"adapter{layers}_step_s"] = _step_seconds(method.loss, method.init, signal_arrays,
+                                                           min(256, len(z)), repeats, iters)
     return figures
+
+
+# ------------------------------------------------------------------------------------------------
+# Metric scaling
+# ------------------------------------------------------------------------------------------------
+def growth_exponent(sizes: Sequence[float], seconds: Sequence[float]) -> float:
+    """Least-squares slope of ``log seconds`` against ``log sizes``: ``p`` in ``t ≈ c · size^p``.
+
+    NaN with fewer than two distinct sizes or a time that is not a finite positive number.
+    """
+    x, y = np.asarray(sizes, np.float64), np.asarray(seconds, np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"sizes and seconds must be 1-D of equal length; got {x.shape} and {y.shape}")
+    if len(np.unique(x)) < 2 or not (np.all(np.isfinite(y)) and np.all(y > 0) and np.all(x > 0)):
+        return float("nan")
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def _metric_data(n: int, k: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(z, s)``: K uniform factors and a noisy monotone warp of them as latents (every
+    regressor has something to fit), as ``benchmarks/bench_metrics.py`` uses."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(-1.0, 1.0, (n, k))
+    return np.tanh(1.5 * s) + 0.05 * rng.normal(size=(n, k)), s
+
+
+def _scaling(call: Callable[[np.ndarray, np.ndarray], object], points: Sequence[tuple[int, int]], axis: int,
+             repeats: int, warmup: bool) -> dict[str, Any]:
+    """Median seconds of ``call(z, s)`` on :func:`_metric_data` at each ``(n, k)`` point (the data
+    are drawn before the clock starts) and the growth exponent along ``axis`` (0: N, 1: K); NaN
+    when the change from the first to the last point is within the spread of their repeats."""
+    medians, spreads = [], []
+    for n, k in points:
+        z, s = _metric_data(n, k)
+        _, times = _timed_runs(lambda z=z, s=s: call(z, s), repeats, warmup=warmup)
+        medians.append(statistics.median(times))
+        spreads.append(math.log(max(times) / min(times)))
+    sizes = [point[axis] for point in points]
+    exponent = growth_exponent(sizes, medians)
+    if abs(math.log(medians[-1] / medians[0])) <= max(spreads[0], spreads[-1]):
+        exponent = float("nan")  # the growth is swamped by timing noise
+    return {"sizes": sizes, "seconds": medians, "exponent": exponent}
+
+
+def bench_metrics(repeats: int, *, ns: Sequence[int] = (1_000, 4_000, 16_000), ks: Sequence[int] = (4, 8, 16),
+                  k_at: int = 10, n_at: int = 4_000, r2_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Seconds of ``r2_matrix`` and ``mi_matrix`` vs N (at K = ``k_at``) and vs K (at N = ``n_at``),
+    with the fitted growth exponents. ``r2_kwargs``: extra :func:`actlib.metrics.r2_matrix`
+    settings (e.g. the linear regressor, in tests). ``mi_matrix`` compiles nothing: no warm-up
+    run at every point, one tiny call before any (it imports scikit-learn)."""
+    from actlib.metrics import mi_matrix, r2_matrix
+
+    calls = {
+        "r2_matrix": (lambda z, s: r2_matrix(z, s, seed=0, **(r2_kwargs or {})), True),
+        "mi_matrix": (lambda z, s: mi_matrix(s, z, seed=0), False),
+    }
+    mi_matrix(*_metric_data(64, 2), seed=0)  # its first call imports scikit-learn: not timed
+    out: dict[str, Any] = {"k_at": k_at, "n_at": n_at}
+    for name, (call, warmup) in calls.items():
+        out[name] = {"n": _scaling(call, [(n, k_at) for n in ns], 0, repeats, warmup),
+                     "k": _scaling(call, [(n_at, k) for k in ks], 1, repeats, warmup)}
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# The table
+# ------------------------------------------------------------------------------------------------
+Row = tuple[str, str, str]
+
+
+def _rows_fit(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return [
+        ("fit: 64-256-256-10 MLP, batch 256, AdamW", f"{f['fit_steps_per_s']:,.0f}", "steps/s"),
+        ("fit: samples per second", f"{f['fit_samples_per_s']:,.0f}", "samples/s"),
+        ("fit: achieved compute", f"{f['fit_gflops']:.1f}", "GFLOP/s"),
+        ("jnp.dot 256x256 ceiling, same machine", f"{f['dot_gflops']:.1f}", "GFLOP/s"),
+        ("fit / dot ratio", f"{f['fit_gflops'] / f['dot_gflops']:.2f}", "ratio"),
+        ("fit: first call incl. compile (2,000 steps)", f"{f['fit_first_call_s']:.2f}", "s"),
+    ]
+
+
+def _rows_r2(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return [("r2_matrix K=10, N=10,000 (median)", f"{f['r2_median_s']:.2f}", "s"),
+            ("r2_matrix first call incl. compile", f"{f['r2_first_call_s']:.2f}", "s")]
+
+
+def _throughput_rows(label: str, by_mode: dict[str, dict[str, Any]], detail: Callable[[str], str]) -> list[Row]:
+    rows = []
+    for mode, f in by_mode.items():
+        note = f"transitions/s (batch {f['batch_size']}{detail(mode)})"
+        if f["same_as"]:
+            note = f"transitions/s: same step as {f['same_as']} (batch, widths); only data and steps differ"
+        rows.append((f"{label}, {mode} cell", f"{f['transitions_per_s']:,.0f}", note))
+    return rows
+
+
+def _rows_acf(by_domain: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
+    for domain, by_mode in by_domain.items():
+        rows += _throughput_rows(f"ACF on {domain} pixels", by_mode, lambda mode: "")
+    dot = results.get("fit", {}).get("dot_gflops")
+    for domain, by_mode in by_domain.items():
+        for mode, f in by_mode.items():
+            if f["same_as"]:
+                continue
+            ratio = f" ({f['gflops'] / dot:.2f} of dot)" if dot else ""
+            rows.append((f"ACF step on {domain}, {mode} cell: achieved compute", f"{f['gflops']:.1f}",
+                         f"GFLOP/s{ratio}"))
+    return rows
+
+
+def _rows_camp(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return _throughput_rows("CAMP on Pinball options", by_mode, lambda mode: ", 32x32 pixels, MLP encoder")
+
+
+def _rows_nms(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    from actlib.experiments.nms import _cube_cell
+
+    kappas = lambda mode: ", kappa " + ", ".join(map(str, sorted(_cube_cell("cube-double", mode).kappas)))  # noqa: E731
+    rows = _throughput_rows("NMS-ACF on cube-double segments", by_mode, kappas)
+    if {"quick", "full"} <= set(by_mode):
+        rows.append(("  full / quick step time", f"{by_mode['full']['step_s'] / by_mode['quick']['step_s']:.2f}",
+                     "ratio"))
+    return rows
+
+
+def _rows_seeds(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return [(f"{f['n_seeds']} seeds, ACF on grid2d: sequential", f"{f['sequential_step_s'] * 1e3:.1f}", "ms/step"),
+            (f"{f['n_seeds']} seeds in one vmap", f"{f['vmap_step_s'] * 1e3:.1f}", "ms/step"),
+            ("  vmap speed-up", f"{f['speedup']:.2f}", "x")]
+
+
+def _rows_nash(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return [
+        ("ACF step on dbn_lower_triangular (batch 128)", f"{f['acf_step_s'] * 1e3:.2f}", "ms"),
+        ("Nash-ACF linear adapter step (batch 256)", f"{f['adapter0_step_s'] * 1e3:.2f}", "ms"),
+        ("  relative to one ACF step", f"{f['adapter0_step_s'] / f['acf_step_s']:.2f}", "x"),
+        ("Nash-ACF 2-layer coupling adapter step", f"{f['adapter2_step_s'] * 1e3:.2f}", "ms"),
+        ("  relative to one ACF step", f"{f['adapter2_step_s'] / f['acf_step_s']:.2f}", "x"),
+        ("frozen-energy signals, per transition (once)", f"{f['signals_per_transition_s'] * 1e6:.1f}", "us"),
+    ]
+
+
+def _rows_metrics(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
+    for name in ("r2_matrix", "mi_matrix"):
+        for axis, fixed in (("n", f"K={f['k_at']}"), ("k", f"N={f['n_at']:,}")):
+            scaling = f[name][axis]
+            for size, seconds in zip(scaling["sizes"], scaling["seconds"], strict=True):
+                point = f"N={size:,}, {fixed}" if axis == "n" else f"K={size}, {fixed}"
+                rows.append((f"{name} {point}", f"{seconds:.2f}", "s (median)"))
+            rows.append((f"  {name} growth exponent vs {axis.upper()}", f"{scaling['exponent']:.2f}",
+                         f"slope of log t vs log {axis.upper()} ({fixed}; nan: within timing noise)"))
+    return rows
+
+
+_RUNNERS: dict[str, tuple[Callable[[int], Any], Callable[[Any, dict[str, Any]], list[Row]]]] = {
+    "fit": (bench_fit, _rows_fit),
+    "r2": (bench_r2, _rows_r2),
+    "acf": (lambda repeats: {d: bench_acf(repeats, d) for d in ACF_DOMAINS}, _rows_acf),
+    "camp": (bench_camp, _rows_camp),
+    "nms": (bench_nms, _rows_nms),
+    "seeds": (bench_seeds, _rows_seeds),
+    "nash": (bench_nash, _rows_nash),
+    "metrics": (bench_metrics, _rows_metrics),
+}
+
+
+def _table(rows: list[Row]) -> str:
+    header: Row = ("benchmark", "figure", "unit or note")
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(2)]
+    lines = [f"| {header[0]:<{widths[0]}} | {header[1]:>{widths[1]}} | {header[2]} |",
+             f"|{'-' * (widths[0] + 2)}|{'-' * (widths[1] + 1)}:|---|"]
+    lines += [f"| {name:<{widths[0]}} | {figure:>{widths[1]}} | {note} |" for name, figure, note in rows]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per figure (median), default 3")
+    parser.add_argument("--only", nargs="+", metavar="NAME", choices=BENCHMARKS,
+                        help=f"run only these benchmarks, of: {', '.join(BENCHMARKS)}")
     args = parser.parse_args(argv)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, {platform.python_version()}, "
-          f"JAX {jax.__version__} on {jax.devices()[0].platform}")
-    fit_figures = bench_fit(args.repeats)
-    r2_figures = bench_r2(args.repeats)
-    acf_figures = {domain: bench_acf(args.repeats, domain) for domain in ("grid2d", "taxi", "doorkey")}
-    nash = bench_nash(args.repeats)
-    seeds = bench_seeds(args.repeats)
-    rows = [
-        ("fit: 64-256-256-10 MLP, batch 256, AdamW", f"{fit_figures['fit_steps_per_s']:,.0f} steps/s"),
-        ("fit: samples per second", f"{fit_figures['fit_samples_per_s']:,.0f} samples/s"),
-        ("fit: achieved compute", f"{fit_figures['fit_gflops']:.1f} GFLOP/s"),
-        ("jnp.dot 256x256 ceiling, same machine", f"{fit_figures['dot_gflops']:.1f} GFLOP/s"),
-        ("fit / dot ratio", f"{fit_figures['fit_gflops'] / fit_figures['dot_gflops']:.2f}"),
-        ("fit: first call incl. compile (2,000 steps)", f"{fit_figures['fit_first_call_s']:.2f} s"),
-        ("r2_matrix K=10, N=10,000 (median)", f"{r2_figures['r2_median_s']:.2f} s"),
-        ("r2_matrix first call incl. compile", f"{r2_figures['r2_first_call_s']:.2f} s"),
-    ] + [
-        (f"ACF on {domain} pixels (batch 128)", f"{figures['transitions_per_s']:,.0f} transitions/s")
-        for domain, figures in acf_figures.items()
-    ] + [
-        (f"ACF step on {domain}: achieved compute", f"{figures['gflops']:.1f} GFLOP/s "
-         f"({figures['gflops'] / fit_figures['dot_gflops']:.2f} of dot)")
-        for domain, figures in acf_figures.items()
-    ] + [
-        (f"{seeds['n_seeds']} seeds, ACF on grid2d: sequential", f"{seeds['sequential_step_s'] * 1e3:.1f} ms/step"),
-        (f"{seeds['n_seeds']} seeds in one vmap", f"{seeds['vmap_step_s'] * 1e3:.1f} ms/step"),
-        ("  vmap speed-up", f"{seeds['speedup']:.2f}x"),
-    ] + [
-        ("ACF step on dbn_lower_triangular (batch 128)", f"{nash['acf_step_s'] * 1e3:.2f} ms"),
-        ("Nash-ACF linear adapter step (batch 256)", f"{nash['adapter0_step_s'] * 1e3:.2f} ms"),
-        ("  relative to one ACF step", f"{nash['adapter0_step_s'] / nash['acf_step_s']:.2f}x"),
-        ("Nash-ACF 2-layer coupling adapter step", f"{nash['adapter2_step_s'] * 1e3:.2f} ms"),
-        ("  relative to one ACF step", f"{nash['adapter2_step_s'] / nash['acf_step_s']:.2f}x"),
-        ("frozen-energy signals, per transition (once)", f"{nash['signals_per_transition_s'] * 1e6:.1f} us"),
-    ]
-    width = max(len(name) for name, _ in rows)
-    print(f"median of {args.repeats} runs after a warm-up; load average {os.getloadavg()[0]:.1f}\n")
-    for name, value in rows:
-        print(f"{name:<{width}}  {value:>18}")
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1; got {args.repeats}")
+    chosen = [name for name in BENCHMARKS if name in (args.only or BENCHMARKS)]
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores ({usable} usable), "
+          f"{platform.python_version()}, JAX {jax.__version__} on {jax.devices()[0].platform}")
+    wall, cpu = time.perf_counter(), time.process_time()
+    results: dict[str, Any] = {}
+    for name in chosen:
+        print(f"running {name} ...", end=" ", file=sys.stderr, flush=True)
+        start, start_cpu = time.perf_counter(), time.process_time()
+        results[name] = _RUNNERS[name][0](args.repeats)
+        print(f"{time.perf_counter() - start:.0f} s wall, {time.process_time() - start_cpu:.0f} s CPU",
+              file=sys.stderr, flush=True)
+    rows = [row for name in chosen for row in _RUNNERS[name][1](results[name], results)]
+    print(f"median of {args.repeats} runs after a warm-up; load average {os.getloadavg()[0]:.1f}; "
+          f"{time.perf_counter() - wall:.0f} s wall, {time.process_time() - cpu:.0f} s CPU\n")
+    print(_table(rows))
     return 0
 
 
