@@ -417,7 +417,7 @@ def growth_exponent(sizes: Sequence[float], seconds: Sequence[float]) -> float:
 
 def _metric_data(n: int, k: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``(z, s)``: K uniform factors and a noisy monotone warp of them as latents (every
-    regressor has something to fit), as ``benchmarks/bench_metrics.py`` uses."""
+    regressor has something to fit)."""
     rng = np.random.default_rng(seed)
     s = rng.uniform(-1.0, 1.0, (n, k))
     return np.tanh(1.5 * s) + 0.05 * rng.normal(size=(n, k)), s
