@@ -459,6 +459,9 @@ def _pair_r2(x, y, in_blocks, out_blocks, pair_ids, opts: _Opts) -> np.ndarray:
         sse = _sse_per_input(x_tr, y_tr, x_te, y_te, in_blocks, out_blocks, knn_fit_predict)
 
     sst_col = ((y_te - y_te.mean(0)) ** 2).sum(0)
+    # a column constant on the test split has SST = 0 exactly: its standardised mean can round,
+    # leaving ~1e-32 that would turn 1 - SSE / SST into -1e32 instead of "nothing to explain"
+    sst_col[np.ptp(y[te], axis=0) == 0] = 0.0
     r2 = np.empty(len(out_blocks))
     for p, bo in enumerate(out_blocks):
         sst = sst_col[bo].sum()
@@ -508,6 +511,7 @@ def r2_matrix(
        For a block target ``SSE`` and ``SST`` are summed over the block's standardised columns,
        ``R_ij = 1 - sum_c SSE_ijc / sum_c SST_jc``, i.e. the variance-weighted mean of the
        per-column R² (all columns weigh about equally since each has unit train variance).
+       A target block constant on the test split (``SST = 0``, nothing to explain there) scores 0.
 
     Regressors (always report which one produced a number, see Notes):
 
@@ -940,7 +944,8 @@ def mi_matrix(s, z, *, n_neighbors: int = 3, seed: int = 0) -> np.ndarray:
     Kozachenko & Leonenko 1987 and scikit-learn).  One call per ground feature estimates it
     against all latents at once; scikit-learn scales each variable to unit variance and adds
     ``1e-10``-scale noise (seeded by ``random_state=seed``) to break ties, so the result is
-    deterministic.  Estimates are clipped at 0 by scikit-learn.
+    deterministic.  Estimates are clipped at 0 by scikit-learn, and a constant column (feature or
+    latent) carries no information: its MI is 0.
 
     Args:
         s: ground features ``[N, K_s]``.
