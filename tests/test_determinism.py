@@ -100,11 +100,14 @@ def _equal(a, b) -> bool:
 # --------------------------------------------------------------------------------------------
 #
 # Compiling dominates these tiny runs, and every ``fit`` call compiles anew (its step function is a
-# fresh closure). The child enables JAX's persistent compilation cache, so the repeat of a run
-# loads the programs its first execution compiled: what is checked is that a run is a
-# deterministic function of its seed (keys, minibatches, data, host-side loops), not that XLA
-# compiles identically twice -- :func:`test_training_recompiled_from_scratch_repeats_bitwise`
-# checks that once, in this process, where nothing is cached.
+# fresh closure). To stay within the time budget the child (1) enables JAX's persistent
+# compilation cache, so the repeat of a run (and the same program under another seed) loads what
+# the first execution compiled, and (2) compiles at XLA's backend optimisation level 0. Both only
+# change how fast programs are built: what is checked is that a run is a deterministic function
+# of its seed (keys, minibatches, data collection, host-side loops, scoring). That two fresh,
+# fully optimised compilations agree is checked once here, in this process, with the default flags
+# and no cache (:func:`test_training_recompiled_from_scratch_repeats_bitwise`), and for whole
+# chapters by ``tools/chapter_determinism.py`` (fresh kernels).
 
 
 def _same_json(a, b, path="result") -> str | None:
@@ -236,6 +239,7 @@ def verdicts(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("determinism")
     env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp / "xla"), "ACTLIB_CACHE": str(tmp / "cache"),
+           "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=0".strip(),
            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "-1",
            "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
     code = f"import test_determinism; test_determinism._child_main({str(tmp / 'report.json')!r})"
