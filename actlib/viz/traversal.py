@@ -136,9 +136,10 @@ def traversal_slider(z: np.ndarray, obs: np.ndarray, *, latents, labels, mode: s
     if not latents or len(latents) != len(labels):
         raise ValueError(f"need one label per latent and at least one latent; got {len(latents)} "
                          f"latents and {len(labels)} labels")
-    choose = widgets.Dropdown(options=list(zip(labels, latents, strict=True)), value=latents[0],
-                              description="latent")
-    slider = widgets.FloatSlider(description="value", continuous_update=False, readout_format=".2f")
+    # No ``description``s: the static widget manager typesets them through MathJax 2's API, which
+    # throws on the book's MathJax 3 pages; the drop-down names the latent, the image title its value.
+    choose = widgets.Dropdown(options=list(zip(labels, latents, strict=True)), value=latents[0])
+    slider = widgets.FloatSlider(continuous_update=False, readout_format=".2f")
     image = widgets.Image(format="png")
 
     def redraw(*_):
