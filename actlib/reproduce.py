@@ -131,15 +131,20 @@ def _summary_line(values) -> dict:
             if isinstance(_first(v), (int, float))}
 
 
-def _is_done(name: str, config_hash: str) -> bool:
+def _stored_status(name: str, config_hash: str) -> tuple[str, dict | None]:
+    """``("stored" | "stale" | "missing", record)``: whether ``name`` is stored with ``config_hash``.
+
+    A record that fails its checksum is ``"stale"`` (rerun, never trusted) and comes back as ``None``.
+    """
     try:
         record = load_result(name)
     except FileNotFoundError:
-        return False
+        return "missing", None
     except ResultIntegrityError as error:
         print(f"  {name}: stored result is not trustworthy ({error}); rerunning", file=sys.stderr)
-        return False
-    return record.get("config", {}).get("config_hash") == config_hash
+        return "stale", None
+    current = record.get("config", {}).get("config_hash") == config_hash
+    return ("stored" if current else "stale"), record
 
 
 def _result_name(cell, mode: str) -> str:
@@ -262,16 +267,10 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
     rows = []
     for cell in _cells(chapter, mode, domains, methods):
         name = _result_name(cell, mode)
-        row = {"chapter": chapter, "name": name, "status": "missing"}
-        try:
-            record = load_result(name)
-        except FileNotFoundError:
-            pass
-        except ResultIntegrityError:
-            row["status"] = "stale"
-        else:
-            current = record.get("config", {}).get("config_hash") == cell.config_hash
-            row.update(status="stored" if current else "stale", wall_time_s=float(record["wall_time_s"]),
+        status, record = _stored_status(name, cell.config_hash)
+        row = {"chapter": chapter, "name": name, "status": status}
+        if record is not None:
+            row.update(wall_time_s=float(record["wall_time_s"]),
                        created_utc=record.get("provenance", {}).get("created_utc"))
         rows.append(row)
     return rows
@@ -324,7 +323,7 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     pending = []
     for index, cell in enumerate(cells, 1):
         name = _result_name(cell, mode)
-        if not force and _is_done(name, cell.config_hash):
+        if not force and _stored_status(name, cell.config_hash)[0] == "stored":
             print(f"[{index}/{len(cells)}] {name}: up to date, skipped")
         else:
             pending.append(cell)
