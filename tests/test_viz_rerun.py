@@ -133,12 +133,26 @@ def test_export_web_viewer(viewer_dir):
     assert "re_viewer.js" in index and "re_viewer_bg.wasm" in index
     assert not re.search(r'<script[^>]+src="https?://', index)  # nothing loaded from the web
     assert not re.search(r"<link[^>]+href=[\"']https?://", index) and "favicon.ico" in index
+    assert index.count(rv.FETCH_GUARD_MARKER) == 1  # the release check and analytics stay on the machine
 
 
 def test_strip_external_links():
     page = ('<head><link rel="icon" href="favicon.ico" />\n<link rel="preconnect" href="https://fonts.x" />'
             '<link\n  href="//cdn.y/css"\n  rel="stylesheet"\n/><LINK HREF="HTTP://z"></head>')
     assert rv.strip_external_links(page) == '<head><link rel="icon" href="favicon.ico" />\n</head>'
+
+
+def test_insert_fetch_guard_goes_first_in_head_once():
+    page = '<!doctype html><html><HEAD lang="en"><script src="re_viewer.js"></script></HEAD></html>'
+    guarded = rv.insert_fetch_guard(page)
+    head_end = guarded.index(">", guarded.index("<HEAD")) + 1
+    assert guarded[head_end:].lstrip().startswith(f'<script id="{rv.FETCH_GUARD_MARKER}">')
+    assert guarded.index(rv.FETCH_GUARD_MARKER) < guarded.index("re_viewer.js")  # before the viewer loads
+    assert "window.location.origin" in guarded and "status: 403" in guarded
+    assert guarded.replace(rv._FETCH_GUARD, "").replace("\n", "") == page.replace("\n", "")  # nothing else touched
+    assert rv.insert_fetch_guard(guarded) == guarded  # idempotent
+    with pytest.raises(ValueError, match="no <head>"):
+        rv.insert_fetch_guard("<html><body></body></html>")
 
 
 def load_tool():
@@ -171,6 +185,24 @@ def test_rerun_viewer_tool_copies_assets_and_recordings(viewer_dir, tmp_path, ca
     assert tool.main([str(out), "--recordings", str(tmp_path / "nope")]) == 2
 
 
+def test_browser_check_records_off_host_requests_and_console_errors():
+    tool = load_tool()
+    devtools = tool._DevTools(type("FakeSocket", (), {"gettimeout": lambda self: 5.0})())
+    events = [
+        {"method": "Network.requestWillBeSent", "params": {"request": {"url": "http://127.0.0.1:8000/a.rrd"}}},
+        {"method": "Network.requestWillBeSent", "params": {"request": {"url": "https://tel.rerun.io/api/pog"}}},
+        {"method": "Network.requestWillBeSent", "params": {"request": {"url": "data:image/png;base64,AA"}}},
+        {"method": "Runtime.consoleAPICalled", "params": {"type": "warning", "args": [{"value": "slow"}]}},
+        {"method": "Runtime.consoleAPICalled", "params": {"type": "error", "args": [{"value": "Failed to fetch"}]}},
+        {"method": "Runtime.exceptionThrown", "params": {"exceptionDetails": {"text": "Uncaught",
+                                                                              "exception": {"description": "boom"}}}},
+    ]
+    for event in events:
+        devtools._handle(event)
+    assert devtools.off_host_requests == ["https://tel.rerun.io/api/pog"]
+    assert devtools.console_errors == ["Failed to fetch", "boom"]
+
+
 def test_rerun_viewer_tool_exports_when_missing(tmp_path, monkeypatch):
     tool = load_tool()
     calls = []
@@ -179,7 +211,7 @@ def test_rerun_viewer_tool_exports_when_missing(tmp_path, monkeypatch):
         calls.append(folder)
         paths = []
         for name in rv.WEB_VIEWER_FILES:
-            (folder / name).write_bytes(b"x")
+            (folder / name).write_bytes(rv.insert_fetch_guard("<head></head>").encode() if name == "index.html" else b"x")
             paths.append(folder / name)
         return paths
 
@@ -187,6 +219,9 @@ def test_rerun_viewer_tool_exports_when_missing(tmp_path, monkeypatch):
     message = tool.install_viewer(tmp_path)
     assert calls == [tmp_path] and "6 files" in message
     assert "already" in tool.install_viewer(tmp_path) and len(calls) == 1
+    # a viewer exported before the fetch guard existed is exported again
+    (tmp_path / "index.html").write_text("<head></head>")
+    assert "already" not in tool.install_viewer(tmp_path) and len(calls) == 2
 
 
 def test_show_in_notebook_serves_locally(viewer_dir, monkeypatch):

@@ -59,6 +59,8 @@ __all__ = [
     "BOOK_RECORDINGS_ENV",
     "book_recording_dir",
     "strip_external_links",
+    "insert_fetch_guard",
+    "FETCH_GUARD_MARKER",
 ]
 
 #: RGB per phase index (0 free motion, then one per cube).
@@ -412,8 +414,10 @@ def show_in_notebook(data, episode: int, latents=None, *, latent_blocks=None, ma
 
     folder = Path(viewer_dir) if viewer_dir is not None else Path(
         os.environ.get("ACTLIB_CACHE") or Path.home() / ".cache" / "actlib") / "rerun_web_viewer"
-    if not (folder / "re_viewer_bg.wasm").is_file():
-        export_web_viewer(folder)
+    index = folder / "index.html"
+    if not ((folder / "re_viewer_bg.wasm").is_file() and index.is_file()
+            and FETCH_GUARD_MARKER in index.read_text(encoding="utf-8", errors="replace")):
+        export_web_viewer(folder)  # missing, or exported before the fetch guard existed
     name = f"{data.env_name}_episode{int(episode)}.rrd"
     log_cube_episode(folder / name, data, episode, latents, latent_blocks=latent_blocks, max_steps=max_steps)
     port = _serve_folder(str(folder.resolve()))
@@ -425,12 +429,54 @@ _LINK = re.compile(r"<link\b[^>]*>", re.IGNORECASE)
 _EXTERNAL_HREF = re.compile(r"""href\s*=\s*["']\s*(?:https?:)?//""", re.IGNORECASE)
 
 
+#: Marks the script :func:`insert_fetch_guard` puts into the viewer's ``index.html``.
+FETCH_GUARD_MARKER = "actlib-offline-fetch-guard"
+_FETCH_GUARD = f"""<script id="{FETCH_GUARD_MARKER}">
+  // Inserted by actlib: this copy of the Rerun viewer fetches only from the server it came from.
+  // Its version check (api.github.com) and usage analytics (tel.rerun.io) get a local 403 reply
+  // and never reach the network.
+  (function () {{
+    var pageFetch = window.fetch.bind(window);
+    window.fetch = function (resource, options) {{
+      var url = new URL(resource instanceof Request ? resource.url : String(resource), window.location.href);
+      if (url.origin === window.location.origin) return pageFetch(resource, options);
+      return Promise.resolve(new Response("", {{status: 403, statusText: "off-site request refused (offline viewer)"}}));
+    }};
+  }})();
+</script>
+"""
+_HEAD = re.compile(r"<head\b[^>]*>", re.IGNORECASE)
+
+
+def insert_fetch_guard(page: str) -> str:
+    """Put a script first in ``page``'s ``<head>`` that keeps every ``fetch`` on the page's own origin.
+
+    rerun 0.41's web viewer calls home from the reader's browser: a release check to
+    ``api.github.com`` and usage analytics to ``tel.rerun.io``, with no setting to turn either off
+    on the web (``?notebook=1`` does not; checked with Chromium's DevTools). The viewer makes all
+    its requests with ``window.fetch``, so the script wraps it: same-origin requests (the viewer's
+    own files and the book's ``.rrd`` recordings) go through; any other is answered locally with an
+    empty 403 response, which the viewer takes as "no update" and "analytics not sent". A
+    recording on another host (``?url=https://elsewhere/...``) is therefore refused too. Applying
+    it twice changes nothing.
+
+    Raises:
+        ValueError: ``page`` has no ``<head>`` element.
+    """
+    if FETCH_GUARD_MARKER in page:
+        return page
+    head = _HEAD.search(page)
+    if head is None:
+        raise ValueError("the viewer's index.html has no <head> element to put the offline fetch guard in")
+    return page[:head.end()] + "\n" + _FETCH_GUARD + page[head.end():]
+
+
 def strip_external_links(page: str) -> str:
     """Drop the ``<link>`` elements of ``page`` whose ``href`` is off-site.
 
     rerun 0.41's ``index.html`` preconnects to and loads the Inter font from Google Fonts (three
-    ``<link>`` tags); that is the page's only off-site load (its analytics script is added only
-    on ``app.rerun.io``). Without them the loading screen uses a system font; the viewer itself
+    ``<link>`` tags); that is the only off-site load in the HTML itself (its analytics script is
+    added only on ``app.rerun.io``; the wasm's own requests are :func:`insert_fetch_guard`'s job). Without them the loading screen uses a system font; the viewer itself
     renders with the fonts compiled into the wasm. Everything else is kept byte for byte.
     """
     return _LINK.sub(lambda m: "" if _EXTERNAL_HREF.search(m.group(0)) else m.group(0), page)
@@ -442,8 +488,9 @@ def export_web_viewer(folder: str | os.PathLike, *, timeout: float = 120.0) -> l
     The assets are embedded in the ``rerun_bindings`` extension, which serves them with
     ``rerun.serve_web_viewer`` (what ``rerun --serve-web`` also does). This function starts that
     server on a free 127.0.0.1 port in a child process, downloads :data:`WEB_VIEWER_FILES` from it
-    and stops it. ``index.html`` loses its off-site font links (:func:`strip_external_links`), so
-    the copy loads nothing from the web. Nothing leaves the machine. About 43 MB
+    and stops it. ``index.html`` loses its off-site font links (:func:`strip_external_links`) and
+    gains a fetch guard (:func:`insert_fetch_guard`), so the copy neither loads nor sends anything
+    off its own origin. About 43 MB
     (``re_viewer_bg.wasm``): never commit them.
 
     Returns:
@@ -482,7 +529,7 @@ def export_web_viewer(folder: str | os.PathLike, *, timeout: float = 120.0) -> l
             with urllib.request.urlopen(base + name, timeout=timeout) as response:
                 payload = response.read()
             if name == "index.html":
-                payload = strip_external_links(payload.decode("utf-8")).encode("utf-8")
+                payload = insert_fetch_guard(strip_external_links(payload.decode("utf-8"))).encode("utf-8")
             written.append(atomic_write_bytes(folder / name, payload))
     finally:
         child.terminate()

@@ -18,7 +18,9 @@ Usage (after ``jupyter-book build``)::
 3. ``--verify``: ``rerun rrd verify`` on each recording (analytics off).
 4. ``--check``: serves ``OUT`` on 127.0.0.1, opens ``index.html?url=<first recording>`` in headless
    Chromium with every other host unreachable, and fails unless the viewer fetched the whole
-   recording; ``--screenshot PNG`` saves what it shows. Skips (exit 0) without Chromium.
+   recording, asked no other host for anything (its release check and analytics are stopped by
+   the fetch guard :func:`actlib.viz.rerun.insert_fetch_guard` puts in ``index.html``) and logged
+   no console error; ``--screenshot PNG`` saves what it shows. Skips (exit 0) without Chromium.
 
 Exit status: 0 ok, 1 a failed verification or check, 2 bad usage (no recordings found, ...);
 ``--allow-none`` makes "no recordings" a no-op with status 0.
@@ -46,15 +48,23 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from actlib.viz.rerun import WEB_VIEWER_FILES, book_recording_dir, export_web_viewer, verify_rrd  # noqa: E402
+from actlib.viz.rerun import (  # noqa: E402
+    FETCH_GUARD_MARKER,
+    WEB_VIEWER_FILES,
+    book_recording_dir,
+    export_web_viewer,
+    verify_rrd,
+)
 
 STAMP = ".rerun-version"
 
 
 def viewer_present(out: Path, version: str) -> bool:
-    stamp = out / STAMP
-    return stamp.is_file() and stamp.read_text().strip() == version and all((out / f).is_file()
-                                                                             for f in WEB_VIEWER_FILES)
+    """True when ``out`` holds this rerun version's viewer, exported with the offline fetch guard."""
+    stamp, index = out / STAMP, out / "index.html"
+    return (stamp.is_file() and stamp.read_text().strip() == version
+            and all((out / f).is_file() for f in WEB_VIEWER_FILES)
+            and FETCH_GUARD_MARKER in index.read_text(encoding="utf-8", errors="replace"))
 
 
 def install_viewer(out: Path) -> str:
@@ -122,9 +132,65 @@ def _chromium() -> str | None:
     return None
 
 
+class _DevTools:
+    """A Chrome DevTools Protocol session on one tab that keeps the events the check cares about.
+
+    ``off_host_requests``: every URL the page asked for that is not on 127.0.0.1 (the network is
+    blocked, so these would fail; the viewer's fetch guard should stop them before they are made).
+    ``console_errors``: the text of each ``console.error`` and uncaught exception.
+    """
+
+    def __init__(self, ws):
+        self.ws = ws
+        self.timeout = ws.gettimeout()
+        self.ids = iter(range(1, 1 << 30))
+        self.off_host_requests: list[str] = []
+        self.console_errors: list[str] = []
+
+    def _handle(self, message: dict) -> None:
+        method, params = message.get("method"), message.get("params", {})
+        if method == "Network.requestWillBeSent":
+            url = params["request"]["url"]
+            host = urllib.parse.urlsplit(url).hostname
+            if urllib.parse.urlsplit(url).scheme in ("http", "https", "ws", "wss") and host != "127.0.0.1":
+                self.off_host_requests.append(url)
+        elif method == "Runtime.consoleAPICalled" and params.get("type") == "error":
+            self.console_errors.append(" ".join(str(a.get("value", a.get("description", ""))) for a in params["args"])[:300])
+        elif method == "Runtime.exceptionThrown":
+            details = params.get("exceptionDetails", {})
+            self.console_errors.append(str(details.get("exception", {}).get("description", details.get("text")))[:300])
+
+    def call(self, method: str, **params) -> dict:
+        """Send one command and return its reply, handling the events that arrive meanwhile."""
+        ident = next(self.ids)
+        self.ws.send(json.dumps({"id": ident, "method": method, "params": params}))
+        while True:
+            message = json.loads(self.ws.recv())
+            if message.get("id") == ident:
+                return message
+            self._handle(message)
+
+    def drain(self, seconds: float) -> None:
+        """Handle events for ``seconds``."""
+        import websocket
+
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self.ws.settimeout(min(left, 1.0))
+            try:
+                self._handle(json.loads(self.ws.recv()))
+            except websocket.WebSocketTimeoutException:
+                pass
+        self.ws.settimeout(self.timeout)
+
+
 def browser_check(out: Path, rrd: Path, *, wait_s: float = 20.0, timeout_s: float = 180.0,
                   screenshot: Path | None = None) -> tuple[bool, str]:
-    """Open the viewer on ``rrd`` in headless Chromium (network blocked but 127.0.0.1)."""
+    """Open the viewer on ``rrd`` in headless Chromium (network blocked but 127.0.0.1).
+
+    Fails unless the viewer fetched its files and the whole recording, asked no other host for
+    anything, and logged no console error.
+    """
     chrome = _chromium()
     if chrome is None:
         return True, "SKIPPED: no chromium found (apt-get install -y chromium)"
@@ -160,33 +226,31 @@ def browser_check(out: Path, rrd: Path, *, wait_s: float = 20.0, timeout_s: floa
                 time.sleep(0.2)
         target = next(t for t in tabs if t.get("type") == "page")
         ws = websocket.create_connection(target["webSocketDebuggerUrl"], timeout=timeout_s, suppress_origin=True)
-        counter = iter(range(1, 1 << 30))
-
-        def call(method, **params):
-            ident = next(counter)
-            ws.send(json.dumps({"id": ident, "method": method, "params": params}))
-            while True:
-                message = json.loads(ws.recv())
-                if message.get("id") == ident:
-                    return message
-
-        call("Page.enable")
-        call("Page.navigate", url=page)
+        devtools = _DevTools(ws)
+        for domain in ("Page", "Network", "Runtime"):
+            devtools.call(f"{domain}.enable")
+        devtools.call("Page.navigate", url=page)
         wanted = "/" + rrd.name
         while wanted not in _Recorder.served:
             if time.monotonic() > deadline:
                 return False, f"the viewer never fetched {rrd.name} (served: {sorted(set(_Recorder.served))})"
-            time.sleep(0.5)
-        time.sleep(wait_s)  # let the viewer decode and draw
+            devtools.drain(0.5)
+        devtools.drain(wait_s)  # let the viewer decode, draw, and make its start-up requests
         if screenshot is not None:
-            shot = call("Page.captureScreenshot", format="png")
+            shot = devtools.call("Page.captureScreenshot", format="png")
             screenshot.parent.mkdir(parents=True, exist_ok=True)
             screenshot.write_bytes(base64.b64decode(shot["result"]["data"]))
         ws.close()
         missing = [p for p in ("/index.html", "/re_viewer.js", "/re_viewer_bg.wasm") if p not in _Recorder.served]
         if missing:
             return False, f"the viewer did not load {missing}"
-        return True, f"viewer loaded {rrd.name} from 127.0.0.1 with the network blocked" + (
+        off_host = sorted(set(devtools.off_host_requests))
+        if off_host:
+            return False, f"the viewer tried to reach other hosts: {off_host}"
+        if devtools.console_errors:
+            return False, f"the viewer logged errors: {devtools.console_errors[:3]}"
+        return True, (f"viewer loaded {rrd.name} from 127.0.0.1 with the network blocked, "
+                      "no request to another host, no console error") + (
             f"; screenshot {screenshot}" if screenshot else "")
     finally:
         browser.terminate()
