@@ -4,7 +4,7 @@ Chapters: ``ch3`` (§3.3: every method on Grid2D, FourRooms, Taxi, DoorKey, and 
 ablations of Table 3.3 on DoorKey), ``ch4`` (§4.6:
 on the five toy DBN domains, ACF pretraining plus the six adapter variants of Tables 4.1-4.2 in
 one cell per domain, then the baselines GCL, Markov, DMS, VAE; and the Nash-ACF adapters of
-Table 4.3 on ACF pretrained as in Chapter 3, alone with ``--domains taxi doorkey``), ``ch5`` (§5.4: CAMP on
+Table 4.3 on ACF pretrained as in Chapter 3; ``--domains taxi doorkey`` picks those alone), ``ch5`` (§5.4: CAMP on
 Pinball with the MI matrix and planning in imagination against DDQN in the ground MDP, and in full
 mode the Antmaze representation cell; ``--domains pinball antmaze``), ``ch6`` (§6.7: Tables
 6.1-6.2, Taxi with the riding phase, cube-double, cube-triple) and ``all`` (every chapter in
