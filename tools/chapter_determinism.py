@@ -11,7 +11,7 @@ between the two runs: ``stdout`` / ``stderr`` streams, the ``text/*`` representa
 and displays (plain, HTML, Markdown, LaTeX), error names and values, and every value stored with
 ``myst_nb.glue`` (by glue name). Images and widget states are not compared.
 
-What is not compared (the timing rule; it is deliberately narrow, everything else must match
+What is not compared (the masking rule; it is deliberately narrow, everything else must match
 exactly):
 
 1. tokens that state a wall-clock duration: a number directly followed by a time unit,
@@ -23,9 +23,13 @@ exactly):
 3. glued values whose glue name says they are timings: a ``_``-separated word ``time``,
    ``times``, ``runtime``, ``seconds``, ``secs``, ``speed``, ``elapsed`` or ``wall``, or a name
    ending in ``_s`` (``ch02_runtime_s``, ``ch03_plan_time``, ``ch05_speed``); regex
-   :data:`TIMING_GLUE`.
+   :data:`TIMING_GLUE`;
+4. the element ids of matplotlib's HTML animations (``to_jshtml``), which its writer draws from
+   ``uuid.uuid4()`` on every call: the 32 hex digits after ``_anim_img``, ``_anim_slider``,
+   ``_anim_loop_select``, ``_anim_radio1_``... and ``anim`` become ``<id>`` (regex
+   :data:`ANIM_ID`); the frames themselves are images and not compared.
 
-It prints ``chapter | outputs compared | differing | timings masked`` and, for each differing
+It prints ``chapter | outputs compared | differing | tokens masked`` and, for each differing
 output, the cell number and the first differing lines of both runs. Exit status: 0 when every
 chapter's two runs agree, 1 when an output differs, 2 when a run failed to execute.
 """
@@ -52,6 +56,8 @@ _UNIT = r"(?:ms|s|sec|secs|seconds?|min|mins|minutes?|h|hours?)"
 DURATION = re.compile(rf"(?<![\w.])\d[\d,]*(?:\.\d+)?(?:[eE][-+]?\d+)?\s?{_UNIT}(?![A-Za-z0-9_])")
 #: A rate per second: a number, up to two words, ``/s`` (``it/s``, ``env steps/s``), or ``s/it``.
 RATE = re.compile(r"(?<![\w.])\d[\d,]*(?:\.\d+)?\s?(?:[A-Za-z]+\s)?(?:[A-Za-z]+/s|s/it)(?![A-Za-z0-9_])")
+#: A random element id of a matplotlib HTML animation (``uuid4().hex`` after its id prefix).
+ANIM_ID = re.compile(r"(\banim|_anim_[a-z]+(?:_[a-z]+)*\d?_?)[0-9a-f]{32}\b")
 #: A tqdm progress bar.
 TQDM = re.compile(r"\d{1,3}%\|")
 #: Glue names of timings.
@@ -60,7 +66,7 @@ _GLUE_PREFIX = "application/papermill.record/"
 
 
 def normalise(text: str) -> tuple[str, int]:
-    """``text`` with the timing rule applied (module docstring); returns it and the tokens masked."""
+    """``text`` with the masking rule applied (module docstring); returns it and the tokens masked."""
     masked = 0
     lines = []
     for line in text.replace("\r", "\n").splitlines():
@@ -69,7 +75,8 @@ def normalise(text: str) -> tuple[str, int]:
             continue
         line, n_rate = RATE.subn("<time>", line)
         line, n_duration = DURATION.subn("<time>", line)
-        masked += n_rate + n_duration
+        line, n_ids = ANIM_ID.subn(r"\1<id>", line)
+        masked += n_rate + n_duration + n_ids
         lines.append(line)
     return "\n".join(lines), masked
 
@@ -170,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [compare(source, args.timeout) for source in sources]
 
     width = max(len("chapter"), *(len(r["chapter"]) for r in rows))
-    print(f"\n{'chapter':<{width}}  {'outputs compared':>16}  {'differing':>9}  {'timings masked':>14}")
+    print(f"\n{'chapter':<{width}}  {'outputs compared':>16}  {'differing':>9}  {'tokens masked':>14}")
     for r in rows:
         if r["status"] != "ok":
             print(f"{r['chapter']:<{width}}  {r['status']}")
