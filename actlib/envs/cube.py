@@ -182,9 +182,11 @@ def phase_labels(effector, cubes, contact, *, grasp_radius: float = GRASP_RADIUS
     if effector.ndim != 2 or effector.shape[1] != 3:
         raise ValueError(f"effector must be [N, 3]; got shape {effector.shape}")
     if cubes.ndim != 3 or cubes.shape[0] != effector.shape[0] or cubes.shape[2] != 3 or cubes.shape[1] < 1:
-        raise ValueError(f"cubes must be [N, n_cubes, 3] with N = {effector.shape[0]}; got shape {cubes.shape}")
+        raise ValueError(f"cubes must be [N, n_cubes, 3] with N = {effector.shape[0]} (the length of effector); "
+                         f"got shape {cubes.shape}")
     if contact.shape != (effector.shape[0],):
-        raise ValueError(f"contact must be [N] with N = {effector.shape[0]}; got shape {contact.shape}")
+        raise ValueError(f"contact must be [N] with N = {effector.shape[0]} (the length of effector); "
+                         f"got shape {contact.shape}")
     if not grasp_radius > 0:
         raise ValueError(f"grasp_radius must be > 0; got {grasp_radius}")
     if not np.isfinite(contact_threshold):
