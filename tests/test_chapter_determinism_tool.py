@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-chapter_determinism = pytest.importorskip("chapter_determinism")
-normalise = chapter_determinism.normalise
+from chapter_determinism import normalise  # noqa: E402  (tools/ is a folder of scripts)
 
 
 @pytest.mark.parametrize(("text", "expected", "count"), [

@@ -46,7 +46,7 @@ from actlib.methods import (
 ROOT = Path(__file__).resolve().parents[1]
 #: The bad-input suites' settings: 25 examples per property, drawn from a fixed seed so that CI
 #: tries the same inputs on every run (``derandomize``). To hunt for new failures, draw fresh
-#: random inputs, more of them: ``ACTLIB_FUZZ_EXAMPLES=300 ACTLIB_FUZZ_RANDOM=1 pytest tests/test_reliability*.py``.
+#: random inputs, more of them: ``ACTLIB_FUZZ_EXAMPLES=400 ACTLIB_FUZZ_RANDOM=1 pytest tests/test_reliability*.py``.
 FUZZ = settings(max_examples=int(os.environ.get("ACTLIB_FUZZ_EXAMPLES", "25")), deadline=None,
                 derandomize=os.environ.get("ACTLIB_FUZZ_RANDOM", "0") != "1",
                 suppress_health_check=[HealthCheck.too_slow])
