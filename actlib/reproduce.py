@@ -15,9 +15,12 @@ in ``ch3`` full mode, ``checkpoint`` is one ACF seed on Taxi and on DoorKey whos
 ``data/checkpoints/`` for the traversals of Figs. 3.3-3.4).
 
 Each experiment cell is written to ``data/results/<name>.json`` (with provenance) as soon as it
-finishes, so an interrupted run loses at most the cell in progress. A rerun skips every cell whose
-stored config hash matches the cell's current config (``--force`` reruns them), which makes long
-full-mode runs resumable across sittings. ``--workers N`` runs N cells at once, each in its own
+finishes. A rerun skips every cell whose stored config hash matches the cell's current config
+(``--force`` reruns them), which makes long full-mode runs resumable across sittings. Within a cell,
+full-mode training (the cells of Chapter 3 and Chapter 4's baselines) saves its state every two
+minutes to ``$ACTLIB_CACHE/training/`` (:mod:`actlib.training_state`) and a rerun continues from
+it, so an interrupted run loses minutes, not the cell: a 5-seed pixel cell takes longer than a
+sitting. The saved state is deleted once the cell's result is stored. ``--workers N`` runs N cells at once, each in its own
 single-threaded process (on 2 cores, 2 workers). ``--backend ray`` sends the same cells to a Ray
 cluster instead (``--ray-address``, or a local one of ``--workers`` CPUs; ``pip install 'actlib[ray]'``).
 Either way the results come back to the driving process, which alone writes them and the manifest
@@ -106,7 +109,9 @@ def _cells(chapter: str, mode: str, domains, methods) -> list:
     return list(_chapter_module(chapter).cells(mode, domains=domains, methods=methods))
 
 
-def _run_any(chapter: str, cell, progress: bool):
+def _run_any(chapter: str, cell, progress: bool, resume: bool = False):
+    """Run one cell; ``resume``: a factorization cell saves and resumes its training
+    (:func:`actlib.experiments.factorization.training_state`)."""
     if chapter in CHAPTER_MODULES:
         return _chapter_module(chapter).run_cell(cell, progress=progress)
     from actlib.experiments.nash import NashCell, run_nash_cell
@@ -115,7 +120,15 @@ def _run_any(chapter: str, cell, progress: bool):
         return run_nash_cell(cell, progress=progress)
     from actlib.experiments.factorization import run_cell
 
-    return run_cell(cell, progress=progress)
+    return run_cell(cell, progress=progress, resume=resume)
+
+
+def _remove_training_state(cell) -> None:
+    """Delete a stored cell's saved training, if it has one (its result now holds what it made)."""
+    from actlib.experiments.factorization import FactorizationCell, training_state
+
+    if isinstance(cell, FactorizationCell):
+        training_state(cell).remove()
 
 
 def _first(value):
@@ -166,17 +179,19 @@ def _store(chapter: str, mode: str, cell, values: dict, origin: dict) -> tuple[s
     return name, float(values["timing_s"]["total"]), _summary_line(values)
 
 
-def compute_cell(chapter: str, module: str | None, mode: str, domains, methods, name: str) -> dict:
+def compute_cell(chapter: str, module: str | None, mode: str, domains, methods, name: str,
+                 resume: bool = False) -> dict:
     """Rebuild ``chapter``'s cells and run the one whose result is called ``name``; return its values.
 
     This is what a worker runs, wherever it is (a local process or a Ray task on another machine):
-    it needs only the installed library, and writes nothing. ``module`` overrides the chapter's
-    experiment module (``CHAPTER_MODULES``), so that a worker imports the same code as the driver.
+    it needs only the installed library, and writes no result (with ``resume``, only its training
+    state in the cache). ``module`` overrides the chapter's experiment module (``CHAPTER_MODULES``),
+    so that a worker imports the same code as the driver.
     """
     if module is not None:
         CHAPTER_MODULES[chapter] = module
     cell = next(c for c in _cells(chapter, mode, domains, methods) if _result_name(c, mode) == name)
-    return _run_any(chapter, cell, progress=False)
+    return _run_any(chapter, cell, progress=False, resume=resume)
 
 
 def _single_threaded_xla_flags() -> str:
@@ -257,7 +272,8 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
 
     Each row has ``chapter``, ``name``, ``status`` (``"stored"``: up to date, skipped by a run;
     ``"stale"``: stored with another config hash or failing its checksum, rerun;
-    ``"missing"``: never run) and, for stored cells, ``wall_time_s`` and ``created_utc``.
+    ``"missing"``: never run) and, for stored cells, ``wall_time_s`` and ``created_utc``. A full-mode
+    cell not stored whose training was saved part-way also has ``saved_step`` and ``steps``.
     """
     if chapter == "all":
         return [row for each in CHAPTERS for row in plan(each, mode=mode, domains=domains, methods=methods)]
@@ -272,13 +288,25 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
         if record is not None:
             row.update(wall_time_s=float(record["wall_time_s"]),
                        created_utc=record.get("provenance", {}).get("created_utc"))
+        if status != "stored" and mode == "full":
+            saved = _saved_training_steps(cell)
+            if saved is not None:
+                row.update(saved_step=saved, steps=int(cell.steps))
         rows.append(row)
     return rows
+
+
+def _saved_training_steps(cell) -> int | None:
+    from actlib.experiments.factorization import FactorizationCell, training_state
+
+    return training_state(cell).saved_steps() if isinstance(cell, FactorizationCell) else None
 
 
 def _print_plan(rows: list[dict]) -> None:
     for row in rows:
         stored = f"{row['wall_time_s'] / 3600:6.2f} h  {row['created_utc']}" if "wall_time_s" in row else ""
+        if "saved_step" in row:
+            stored += f"training saved at step {row['saved_step']}/{row['steps']}, a rerun resumes it"
         print(f"{row['chapter']}  {row['status']:<8} {row['name']:<40} {stored}")
     for chapter in dict.fromkeys(row["chapter"] for row in rows):
         mine = [row for row in rows if row["chapter"] == chapter]
@@ -328,9 +356,12 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
         else:
             pending.append(cell)
     written, failures = [], []
+    # Full-mode training resumes across sittings, on this machine (a Ray task may land elsewhere).
+    resume = mode == "full" and backend == "local"
 
     def store(cell, values: dict, origin: dict) -> None:
         name, seconds, summary = _store(chapter, mode, cell, values, origin)
+        _remove_training_state(cell)
         written.append(name)
         print(f"    {name} done in {seconds:.0f} s: {json.dumps(summary)} "
               f"[{len(written)}/{len(pending)} run, {time.perf_counter() - started:.0f} s elapsed]",
@@ -341,11 +372,11 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
             steps = getattr(cell, "steps", None) or getattr(getattr(cell, "pretrain", None), "steps", "?")
             print(f"{_result_name(cell, mode)}: running {len(cell.seeds)} seed(s), {steps} steps")
             origin = provenance()
-            store(cell, _run_any(chapter, cell, progress), origin)
+            store(cell, _run_any(chapter, cell, progress, resume), origin)
     elif pending:
         origin = provenance()  # of the code this process sent out
         by_name = {_result_name(cell, mode): cell for cell in pending}
-        tasks = {name: (chapter, CHAPTER_MODULES.get(chapter), mode, domains, methods, name)
+        tasks = {name: (chapter, CHAPTER_MODULES.get(chapter), mode, domains, methods, name, resume)
                  for name in by_name}
         finished = (_process_pool(tasks, workers) if backend == "local"
                     else _ray_cluster(tasks, workers, address))

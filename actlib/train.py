@@ -3,7 +3,9 @@
 The loop follows the purejaxrl pattern: each chunk of optimisation steps is a ``jax.lax.scan``
 inside ``jax.jit``, so Python runs once per chunk (to update the progress bar and check the loss),
 never once per step. Minibatches are drawn uniformly at random, with replacement across steps, on
-device inside the scan. Several seeds train at once with ``jax.vmap`` over PRNG keys.
+device inside the scan. Several seeds train at once with ``jax.vmap`` over PRNG keys. Given a
+:class:`actlib.training_state.TrainingState`, the loop saves its state between chunks and resumes
+from it, so a run longer than a sitting can be finished in several.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-__all__ = ["fit", "FitResult", "TrainingDivergedError", "default_optimizer"]
+from actlib.training_state import TrainingState
+
+__all__ = ["fit", "FitResult", "TrainingDivergedError", "TrainingState", "default_optimizer"]
 
 LossFn = Callable[[Any, Any, jax.Array], Any]
 """``loss_fn(params, batch, key) -> loss`` or ``-> (loss, aux)`` with ``aux`` a dict of scalars."""
@@ -33,7 +37,8 @@ class FitResult(NamedTuple):
         losses: loss per step, ``[steps]`` (or ``[S, steps]``).
         aux: each auxiliary scalar of the loss per step, same shape as ``losses``.
         seeds: the seeds trained, in order.
-        wall_time_s: total wall time, compilation included.
+        wall_time_s: total wall time, compilation included (of every sitting, when resumed).
+        resumed_from: the step this call resumed from (0: trained from the start).
     """
 
     params: Any
@@ -41,6 +46,7 @@ class FitResult(NamedTuple):
     aux: dict[str, np.ndarray]
     seeds: tuple[int, ...]
     wall_time_s: float
+    resumed_from: int = 0
 
 
 class TrainingDivergedError(FloatingPointError):
@@ -147,6 +153,7 @@ def fit(
     chunk_size: int | None = None,
     progress: bool = True,
     desc: str | None = None,
+    state: TrainingState | None = None,
 ) -> FitResult:
     """Train ``init_fn``'s parameters to minimise ``loss_fn`` on random minibatches of ``data``.
 
@@ -165,10 +172,14 @@ def fit(
             to floating-point rounding (batched matrix products may sum in another order).
         learning_rate, weight_decay: AdamW settings used when ``optimizer`` is None.
         optimizer: any optax transformation, replacing the default AdamW.
-        chunk_size: steps per compiled chunk (default ``ceil(steps / 20)``): the progress bar and the
-            divergence check run once per chunk.
+        chunk_size: steps per compiled chunk (default ``ceil(steps / 20)``, or ``ceil(steps / 100)``
+            with ``state``): the progress bar, the divergence check and saving run once per chunk.
         progress: show a tqdm progress bar with the running loss.
         desc: label of the progress bar.
+        state: a :class:`~actlib.training_state.TrainingState`: resume from its file when it holds
+            this training (same tag, steps, batch size, seeds, dataset size, optimiser settings and
+            parameter layout), and save to it every ``state.save_every_s`` seconds and after the
+            last chunk. A resumed run with the same chunk size ends exactly as an uninterrupted one.
 
     Returns:
         A :class:`FitResult` with the trained parameters and per-step loss history.
@@ -182,10 +193,14 @@ def fit(
     n = _dataset_size(data)
     if batch_size > n:
         raise ValueError(f"batch_size ({batch_size}) is larger than the dataset (N = {n})")
-    chunk = _check_positive_int("chunk_size", chunk_size) if chunk_size is not None else math.ceil(steps / 20)
+    if state is not None and not isinstance(state, TrainingState):
+        raise TypeError(f"state must be an actlib.training_state.TrainingState; got {type(state).__name__}")
+    default_chunk = math.ceil(steps / (20 if state is None else 100))
+    chunk = _check_positive_int("chunk_size", chunk_size) if chunk_size is not None else default_chunk
     chunk = min(chunk, steps)
     seed_list, batched = _seed_tuple(seed, seeds)
-    optimizer = optimizer if optimizer is not None else default_optimizer(learning_rate, weight_decay)
+    optimizer_given = optimizer is not None
+    optimizer = optimizer if optimizer_given else default_optimizer(learning_rate, weight_decay)
 
     start = time.perf_counter()
     device_data = jax.tree_util.tree_map(jnp.asarray, data)
@@ -202,8 +217,20 @@ def fit(
 
     losses: list[np.ndarray] = []
     aux_history: list[dict[str, np.ndarray]] = []
-    done = 0
-    with tqdm(total=steps, desc=desc or "fit", disable=not progress, leave=False) as bar:
+    done, earlier_s, sittings = 0, 0.0, 1
+    if state is not None:
+        optimizer_settings = ("custom" if optimizer_given else
+                              {"adamw": {"learning_rate": learning_rate, "weight_decay": weight_decay}})
+        fingerprint = state.fingerprint(carry, {"steps": steps, "batch_size": batch_size, "n": n,
+                                                "seeds": list(seed_list), "optimizer": optimizer_settings})
+        saved = state.load(fingerprint)
+        if saved is not None:
+            carry = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(carry),
+                                                 [jnp.asarray(leaf) for leaf in saved.carry_leaves])
+            losses, aux_history = [saved.losses], [saved.aux]
+            done, earlier_s, sittings = saved.done, saved.elapsed_s, saved.sittings + 1
+    resumed_from = done
+    with tqdm(total=steps, initial=done, desc=desc or "fit", disable=not progress, leave=False) as bar:
         while done < steps:
             length = min(chunk, steps - done)
             last_finite = carry[0]
@@ -222,6 +249,10 @@ def fit(
             done += length
             bar.update(length)
             bar.set_postfix(loss=f"{float(chunk_losses[:, -1].mean()):.4g}")
+            if state is not None and (done == steps or state.due()):
+                state.save(fingerprint, carry, done=done, losses=np.concatenate(losses, axis=1),
+                           aux={k: np.concatenate([h[k] for h in aux_history], axis=1) for k in aux_history[0]},
+                           elapsed_s=earlier_s + time.perf_counter() - start, sittings=sittings)
 
     params = carry[0]
     loss_array = np.concatenate(losses, axis=1)
@@ -229,4 +260,4 @@ def fit(
     if not batched:
         params = jax.tree_util.tree_map(lambda x: x[0], params)
         loss_array, aux = loss_array[0], {k: v[0] for k, v in aux.items()}
-    return FitResult(params, loss_array, aux, seed_list, time.perf_counter() - start)
+    return FitResult(params, loss_array, aux, seed_list, earlier_s + time.perf_counter() - start, resumed_from)

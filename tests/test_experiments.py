@@ -46,9 +46,9 @@ def test_reproduce_resumes_and_reruns_on_config_change(monkeypatch, tmp_path):
     monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
     real_run = factorization.run_cell
 
-    def counting_run(c, progress=True):
-        calls.append(c.config_hash)
-        return real_run(c, progress=False)
+    def counting_run(c, progress=True, resume=False):
+        calls.append((c.config_hash, resume))
+        return real_run(c, progress=False, resume=resume)
 
     monkeypatch.setattr(factorization, "run_cell", counting_run)
     assert reproduce.run("ch3", mode="quick", progress=False) == ["ch3_grid2d_acf_quick"]
@@ -58,7 +58,7 @@ def test_reproduce_resumes_and_reruns_on_config_change(monkeypatch, tmp_path):
     cell = _tiny(steps=21)                                                    # config changed
     monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
     assert reproduce.run("ch3", mode="quick", progress=False) == ["ch3_grid2d_acf_quick"]
-    assert len(calls) == 2
+    assert [resume for _, resume in calls] == [False, False]  # only full-mode training is saved
     with pytest.raises(KeyError, match="unknown chapter"):
         reproduce.run("ch9", mode="quick")
 
@@ -116,7 +116,7 @@ def test_toy_dbn_cells_belong_to_chapter_4_and_add_the_corrected_scores():
     row = values["per_seed"][0]
     assert set(row["corrected"]) >= {"r2", "diag", "off_mean", "off_max"}
     # Eq. 4.32 never raises an entry: corrected <= raw wherever the baseline is >= 0.
-    assert all(c <= r + 1e-12 for cr, rr in zip(row["corrected"]["r2"], row["r2"]) for c, r in zip(cr, rr))
+    assert all(c <= r + 1e-12 for cr, rr in zip(row["corrected"]["r2"], row["r2"], strict=True) for c, r in zip(cr, rr, strict=True))
     assert len(values["baseline_r2"]) == 4 and set(values["summary_corrected"]) == {"diag", "off_mean", "off_max"}
 
 
@@ -222,3 +222,44 @@ def test_dry_run_plan_tells_stored_stale_and_missing_cells_apart(monkeypatch, tm
     assert (tmp_path / "results" / "ch3_grid2d_acf_quick.json").is_file()  # a dry run writes nothing new
     with pytest.raises(KeyError, match="unknown chapter"):
         reproduce.plan("ch9", mode="quick")
+
+
+def test_an_interrupted_full_run_resumes_its_training_and_stores_what_an_uninterrupted_one_does(
+        monkeypatch, tmp_path, capsys):
+    """reproduce in full mode saves a cell's training part-way; killed after a save, a rerun lists the
+    saved step, resumes from it, stores the same scores as a run in one go and deletes the state."""
+    from actlib.training_state import TrainingState
+
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
+    states = tmp_path / "training"
+    monkeypatch.setattr(factorization, "training_state", lambda cell: TrainingState(
+        states / f"{cell.name}.npz", tag=cell.config_hash, save_every_s=0))  # save after every chunk
+    cell = _tiny(mode="full", seeds=(0, 1))
+    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+
+    original, saves = TrainingState.save, []
+
+    def save_then_die(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        saves.append(kwargs["done"])
+        if len(saves) == 8:
+            raise KeyboardInterrupt  # the sitting ends after step 8 of 20 was saved
+
+    monkeypatch.setattr(TrainingState, "save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce.run("ch3", mode="full", progress=False)
+    monkeypatch.setattr(TrainingState, "save", original)
+    (row,) = reproduce.plan("ch3", mode="full")
+    assert row["status"] == "missing" and (row["saved_step"], row["steps"]) == (8, 20)
+    reproduce.main(["ch3", "--mode", "full", "--dry-run"])
+    assert "training saved at step 8/20" in capsys.readouterr().out
+
+    assert reproduce.run("ch3", mode="full", progress=False) == [cell.name]
+    assert not any(states.iterdir())  # the stored result replaces the saved training
+    values = json.loads((tmp_path / "data" / "results" / f"{cell.name}.json").read_text())["values"]
+    assert values["resumed_from_step"] == 8
+    in_one_go = factorization.run_cell(cell, progress=False)
+    assert "resumed_from_step" not in in_one_go
+    for resumed, straight in zip(values["per_seed"], in_one_go["per_seed"], strict=True):
+        assert resumed["final_loss"] == straight["final_loss"]
+        assert resumed["r2"] == straight["r2"]

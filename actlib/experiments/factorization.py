@@ -25,9 +25,10 @@ import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
 from actlib.data import config_hash
+from actlib.training_state import TrainingState, training_state_dir
 
 __all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
-           "train_cell", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of"]
+           "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of"]
 
 #: Domains of §3.3 and their number of ground-truth factors K (also the latent size).
 DOMAINS: dict[str, int] = {"grid2d": 2, "fourrooms": 3, "taxi": 6, "doorkey": 7}
@@ -196,6 +197,7 @@ class TrainedCell(NamedTuple):
     collect_s: float
     train_s: float
     train_subset: Any = None  # Transitions: a random subset of the training data, if kept
+    resumed_from: int = 0     # the step training resumed from (0: trained in one sitting)
 
     def seed_params(self, index: int):
         """Parameters of the ``index``-th seed."""
@@ -209,11 +211,22 @@ class TrainedCell(NamedTuple):
                                              self.evaluation.obs if obs is None else obs))
 
 
-def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0) -> TrainedCell:
+def training_state(cell: FactorizationCell) -> TrainingState:
+    """The file where :func:`train_cell` saves ``cell``'s training between sittings (``resume=True``):
+    ``$ACTLIB_CACHE/training/<name>-<config hash>.npz``, tagged with the same, so a changed config
+    never resumes an old run."""
+    tag = f"{cell.name}-{cell.config_hash}"
+    return TrainingState(training_state_dir() / f"{tag}.npz", tag=tag)
+
+
+def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
+               resume: bool = False) -> TrainedCell:
     """Collect the cell's data and train all its seeds at once.
 
     ``keep_train``: keep this many training transitions (a random subset drawn with
     ``data_seed``) in :attr:`TrainedCell.train_subset`, e.g. for Nash-ACF's second phase.
+    ``resume``: save the training every two minutes to :func:`training_state` and continue from
+    what is saved there (the caller removes the file once the cell's result is stored).
     """
     from actlib.envs import collect
     from actlib.train import fit
@@ -230,13 +243,13 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: in
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
     result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,
                  seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
-                 desc=f"{cell.method} on {cell.domain}")
+                 desc=f"{cell.method} on {cell.domain}", state=training_state(cell) if resume else None)
     subset = None
     if keep_train:
         chosen = np.random.default_rng(cell.data_seed).permutation(len(train))[:keep_train]
         subset = train.take(np.sort(chosen))
     return TrainedCell(cell, method, result.params, evaluation, result.losses, collect_s,
-                       result.wall_time_s, subset)
+                       result.wall_time_s, subset, result.resumed_from)
 
 
 def score_latents(z, states, *, seed: int, baseline=None) -> dict[str, Any]:
@@ -296,6 +309,8 @@ def score_cell(trained: TrainedCell, *, baseline=None) -> dict[str, Any]:
                      "transitions_per_s": cell.steps * cell.batch_size * len(cell.seeds) / trained.train_s,
                      "total": trained.collect_s + trained.train_s + score_s},
     }
+    if trained.resumed_from:  # trained over several sittings; train_s counts all of them
+        result["resumed_from_step"] = trained.resumed_from
     if baseline is not None:
         result["baseline_r2"] = [float(b) for b in baseline]
         result["summary_corrected"] = summarise([row["corrected"] for row in per_seed],
@@ -303,14 +318,14 @@ def score_cell(trained: TrainedCell, *, baseline=None) -> dict[str, Any]:
     return result
 
 
-def run_cell(cell: FactorizationCell, *, progress: bool = True) -> dict[str, Any]:
-    """Train and score ``cell`` (:func:`train_cell` then :func:`score_cell`).
+def run_cell(cell: FactorizationCell, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+    """Train and score ``cell`` (:func:`train_cell`, with ``resume``, then :func:`score_cell`).
 
     Toy DBN cells (Chapter 4) are also scored with the corrected R² of Eq. 4.32. A checkpoint cell
     adds ``"checkpoint"``: the first seed's parameters (a pytree of arrays, not JSON), which the
     caller stores with :func:`actlib.results.save_checkpoint`.
     """
-    trained = train_cell(cell, progress=progress)
+    trained = train_cell(cell, progress=progress, resume=resume)
     baseline = None
     if cell.domain in TOY_DBN_DOMAINS:
         from actlib.metrics import baseline_r2
