@@ -45,6 +45,7 @@ __all__ = [
     "baseline_r2",
     "corrected_r2",
     "factorization_scores",
+    "off_ch3_lower_bound",
     "modularity",
     "compactness",
     "axis_leak",
@@ -799,6 +800,31 @@ def factorization_scores(R, *, align: bool = True) -> dict[str, float]:
         "off_mean": float(offv.mean()) if offv.size else 0.0,
         "off_max": float(offv.max()) if offv.size else 0.0,
     }
+
+
+def off_ch3_lower_bound(off_max, k: int):
+    r"""The least ``off_ch3`` a square ``K x K`` matrix with entries in ``[0, 1]`` and largest
+    off-diagonal entry ``off_max`` can have: ``off_max / (2 K)``.
+
+    The row holding the largest off-diagonal entry ``m`` contributes
+    :math:`1 - R_{ii} / \sum_j R_{ij} \ge m / (R_{ii} + m) \ge m / (1 + m) \ge m / 2` (for
+    ``m <= 1``) to the sum, and the other rows at least 0; the bound is reached by
+    ``[[1, 1], [0, 1]]``. Being linear in ``m``, it holds for means over seeds too: the mean
+    ``off_ch3`` of several matrices is at least ``mean(off_max) / (2 K)``. It assumes one latent per
+    factor (``K_z = K_s``, so every row is a matched latent's; with extra latents the largest
+    entry may sit in an unmatched row, which ``off_ch3`` ignores). A reported ("Off", "Max") pair
+    below the bound cannot come from the ``off_ch3`` formula.
+
+    Args:
+        off_max: the largest off-diagonal entry, in ``[0, 1]`` (a float or an array of them).
+        k: the number of factors ``K >= 2``.
+    """
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 2:
+        raise ValueError(f"k must be an integer number of factors >= 2; got {k!r}")
+    m = np.asarray(off_max, dtype=float)
+    if not np.all(np.isfinite(m)) or np.any((m < 0) | (m > 1)):
+        raise ValueError(f"off_max must lie in [0, 1]; got {off_max!r}")
+    return m / (2 * k)
 
 
 def modularity(importance) -> float:

@@ -263,6 +263,26 @@ def test_scores_are_invariant_to_latent_order(R, order):
     assert 0.0 <= M.compactness(R) <= 1.0 + 1e-12
 
 
+def test_off_ch3_lower_bound_is_reached_and_errors_are_clear():
+    tight = np.array([[1.0, 1.0], [0.0, 1.0]])  # the bound's equality case: m = 1, R_ii = 1
+    scores = M.factorization_scores(tight, align=False)
+    assert scores["off_ch3"] == pytest.approx(0.25) == M.off_ch3_lower_bound(scores["off_max"], 2)
+    np.testing.assert_allclose(M.off_ch3_lower_bound([0.0, 0.348], 6), [0.0, 0.029])
+    for bad_k in (1, 2.0, True):
+        with pytest.raises(ValueError, match="k must be an integer"):
+            M.off_ch3_lower_bound(0.5, bad_k)
+    for bad_m in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match=r"off_max must lie in \[0, 1\]"):
+            M.off_ch3_lower_bound(bad_m, 3)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(arrays(np.float64, st.sampled_from([(2, 2), (3, 3), (6, 6), (7, 7)]), elements=st.floats(0, 1)))
+def test_off_ch3_never_falls_below_its_lower_bound(R):
+    scores = M.factorization_scores(R)
+    assert scores["off_ch3"] >= M.off_ch3_lower_bound(scores["off_max"], R.shape[0]) - 1e-12
+
+
 def test_corrected_r2_golden():
     R = np.array([[0.9, 0.3], [0.2, 0.8]])
     b = np.array([0.2, 0.5])
