@@ -28,6 +28,11 @@ output is one table (benchmark | figure | unit or note), every ratio computed in
   quick cell's dataset (cached after its first collection).
 * ``seeds``: 5 seeds of ACF on Grid2D trained at once under ``jax.vmap`` (``fit(seeds=...)``)
   against 5 single-seed steps one after the other (steady-state step time).
+* ``loop``: one training step of ACF and of the VAE baseline on Grid2D's pixels (Chapter 3's
+  cells: batch 128), run as its own jitted call and inside a ``jax.lax.scan`` of 10 steps, the way
+  :func:`actlib.train.fit` runs a chunk with ``loop="python"`` and ``loop="scan"``. On XLA's CPU
+  backend the VAE's transposed convolutions are slower inside the loop body (jax-ml/jax#12868),
+  which is why Chapter 3's decoder baselines train with ``loop="python"`` there.
 * ``nash``: Nash-ACF (Chapter 4) on ``dbn_lower_triangular``: one adapter step (batch 256, the
   default linear adapter and a 2-layer coupling adapter) relative to one ACF step on the same
   domain, and the one-off cost of the frozen-energy signals (cross-Hessians, score differences).
@@ -60,7 +65,7 @@ import numpy as np
 from actlib.train import fit
 
 #: Names ``--only`` accepts, in the order the table prints them.
-BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "nash", "metrics")
+BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "loop", "nash", "metrics")
 #: Cell budgets every throughput benchmark covers (:mod:`actlib.config`).
 MODES = ("quick", "full")
 #: Chapter 3 domains of the ``acf`` benchmark.
@@ -373,6 +378,52 @@ def bench_seeds(repeats: int, domain: str = "grid2d", n_seeds: int = 5, batch: i
             "speedup": n_seeds * one / together, "n_seeds": n_seeds}
 
 
+def _method_case(domain: str, method: str, n: int = 4_096, batch: int | None = None) -> _StepCase:
+    """Chapter 3's full ``method`` cell on ``domain`` (a baseline or ACF), on ``n`` transitions."""
+    from actlib.envs import collect
+    from actlib.experiments.factorization import _ALL_DOMAINS, METHODS, make_cell
+    from actlib.methods.acf import observation_mean
+
+    cell = make_cell(domain, method, mode="full")
+    data = collect(domain, n, seed=cell.data_seed)
+    built = METHODS[method](_ALL_DOMAINS[domain], int(data.action.max()) + 1, data.obs.shape[1:],
+                            input_mean=observation_mean(data.obs), **dict(cell.method_config))
+    arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
+    return _StepCase(built, built.config, arrays, batch or cell.batch_size)
+
+
+def _call_and_scan_step_seconds(case: _StepCase, repeats: int, length: int,
+                                compiler_options: dict[str, Any] | None) -> dict[str, float]:
+    step, optimizer = _training_step(case.method.loss, case.data, case.batch_size)
+    params = _run_once(case.method.init, jax.random.key(0))
+    carry = (params, _run_once(optimizer.init, params))
+    keys = jax.random.split(jax.random.key(1), length)
+    one = jax.jit(lambda c, key: step(*c, key)).lower(carry, keys[0]).compile(compiler_options)
+    scan = jax.jit(lambda c, ks: jax.lax.scan(lambda c_, k: (step(*c_, k), None), c, ks)[0]
+                   ).lower(carry, keys).compile(compiler_options)
+
+    def calls():
+        c = carry
+        for i in range(length):
+            c = one(c, keys[i])
+        return jax.block_until_ready(c)
+
+    call_s = _median_time(calls, repeats)[1] / length
+    scan_s = _median_time(lambda: jax.block_until_ready(scan(carry, keys)), repeats)[1] / length
+    return {"call_step_s": call_s, "scan_step_s": scan_s, "scan_slowdown": scan_s / call_s}
+
+
+def bench_loop(repeats: int, domain: str = "grid2d", methods: Sequence[str] = ("acf", "vae"),
+               n: int = 4_096, batch: int | None = None, length: int = 10,
+               compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, float]]:
+    """Per method: seconds per step as its own jitted call (``call_step_s``) and inside a
+    ``lax.scan`` of ``length`` steps (``scan_step_s``), the same step on the same fixed minibatch,
+    and their ratio ``scan_slowdown``."""
+    return {method: _call_and_scan_step_seconds(_method_case(domain, method, n, batch), repeats, length,
+                                                compiler_options)
+            for method in methods}
+
+
 def bench_nash(repeats: int, domain: str = "dbn_lower_triangular", n: int = 8_192,
                iters: int | None = None) -> dict[str, float]:
     from actlib.methods.nash_acf import NashACFConfig, nash_acf, sparsity_signals
@@ -529,6 +580,15 @@ def _rows_seeds(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
             ("  vmap speed-up", f"{f['speedup']:.2f}", "x")]
 
 
+def _rows_loop(by_method: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    rows = []
+    for method, f in by_method.items():
+        rows += [(f"{method} on grid2d, one jitted call per step / in a lax.scan",
+                  f"{f['call_step_s'] * 1e3:.1f} / {f['scan_step_s'] * 1e3:.1f}", "ms/step"),
+                 (f"  {method}: scan / call", f"{f['scan_slowdown']:.2f}", "x (above 1: the scan is slower)")]
+    return rows
+
+
 def _rows_nash(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return [
         ("ACF step on dbn_lower_triangular (batch 128)", f"{f['acf_step_s'] * 1e3:.2f}", "ms"),
@@ -560,6 +620,7 @@ _RUNNERS: dict[str, tuple[Callable[[int], Any], Callable[[Any, dict[str, Any]], 
     "camp": (bench_camp, _rows_camp),
     "nms": (bench_nms, _rows_nms),
     "seeds": (bench_seeds, _rows_seeds),
+    "loop": (bench_loop, _rows_loop),
     "nash": (bench_nash, _rows_nash),
     "metrics": (bench_metrics, _rows_metrics),
 }

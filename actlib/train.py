@@ -135,7 +135,27 @@ def _make_chunk_runner(loss_fn: LossFn, optimizer, data, n: int, batch_size: int
         step_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(length))
         return jax.lax.scan(step, carry, step_keys)
 
-    return run
+    return run, step
+
+
+def _python_loop_runner(step):
+    """The chunk runner of ``loop="python"``: the same steps, each one jitted call (all seeds under
+    one ``vmap``), step ``i`` with ``fold_in(key, i)`` as in the scan."""
+    one_step = jax.jit(jax.vmap(lambda carry, key, i: step(carry, jax.random.fold_in(key, i)),
+                                in_axes=(0, 0, None)))
+
+    def run_chunk(carry, keys, start, length):
+        outputs = []
+        for i in range(start, start + length):
+            carry, out = one_step(carry, keys, i)
+            outputs.append(out)
+        return carry, jax.tree_util.tree_map(lambda *per_step: jnp.stack(per_step, axis=1), *outputs)
+
+    return run_chunk
+
+
+#: Ways :func:`fit` runs a chunk of steps.
+LOOPS = ("scan", "python")
 
 
 def fit(
@@ -154,6 +174,7 @@ def fit(
     progress: bool = True,
     desc: str | None = None,
     state: TrainingState | None = None,
+    loop: str = "scan",
 ) -> FitResult:
     """Train ``init_fn``'s parameters to minimise ``loss_fn`` on random minibatches of ``data``.
 
@@ -176,6 +197,11 @@ def fit(
             with ``state``): the progress bar, the divergence check and saving run once per chunk.
         progress: show a tqdm progress bar with the running loss.
         desc: label of the progress bar.
+        loop: ``"scan"`` runs each chunk as one ``jax.lax.scan`` (one dispatch per chunk);
+            ``"python"`` runs it as one jitted call per step, the same steps with the same keys. On
+            XLA's CPU backend, convolutions whose input gradients are taken (a CNN decoder) run
+            about 2.5x slower inside a loop body than in their own call (jax-ml/jax#12868;
+            ``benchmarks`` in the README): use ``"python"`` for those models there.
         state: a :class:`~actlib.training_state.TrainingState`: resume from its file when it holds
             this training (same tag, steps, batch size, seeds, dataset size, optimiser settings and
             parameter layout), and save to it every ``state.save_every_s`` seconds and after the
@@ -188,6 +214,8 @@ def fit(
         ValueError / TypeError: invalid sizes, seeds or data, before any compilation.
         TrainingDivergedError: the loss became NaN/Inf; the message names the first bad step and seed.
     """
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {LOOPS}; got {loop!r}")
     steps = _check_positive_int("steps", steps)
     batch_size = _check_positive_int("batch_size", batch_size)
     n = _dataset_size(data)
@@ -204,7 +232,7 @@ def fit(
 
     start = time.perf_counter()
     device_data = jax.tree_util.tree_map(jnp.asarray, data)
-    run = _make_chunk_runner(loss_fn, optimizer, device_data, n, batch_size)
+    run, step = _make_chunk_runner(loss_fn, optimizer, device_data, n, batch_size)
 
     def init_one(key):
         init_key, train_key = jax.random.split(key)
@@ -213,7 +241,10 @@ def fit(
 
     keys = jnp.stack([jax.random.key(s) for s in seed_list])
     carry, train_keys = jax.jit(jax.vmap(init_one))(keys)
-    run_chunk = jax.jit(jax.vmap(run, in_axes=(0, 0, None, None)), static_argnums=3)
+    if loop == "scan":
+        run_chunk = jax.jit(jax.vmap(run, in_axes=(0, 0, None, None)), static_argnums=3)
+    else:
+        run_chunk = _python_loop_runner(step)
 
     losses: list[np.ndarray] = []
     aux_history: list[dict[str, np.ndarray]] = []

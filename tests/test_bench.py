@@ -57,6 +57,15 @@ def test_nms_throughput_on_tiny_sizes():
     assert full.data["action"].shape[1] == 10 and quick.data["action"].shape[1] == 5
 
 
+def test_loop_benchmark_on_tiny_sizes():
+    by_method = bench.bench_loop(1, n=64, batch=16, length=2, **FAST)
+    assert list(by_method) == ["acf", "vae"]
+    for figures in by_method.values():
+        assert all(math.isfinite(v) and v > 0 for v in figures.values()), figures
+        assert figures["scan_slowdown"] == pytest.approx(figures["scan_step_s"] / figures["call_step_s"])
+    assert len(bench._rows_loop(by_method, {})) == 4
+
+
 def test_metric_scaling_on_tiny_sizes():
     out = bench.bench_metrics(1, ns=(40, 80), ks=(2, 3), k_at=2, n_at=40, r2_kwargs={"regressor": "linear"})
     for name in ("r2_matrix", "mi_matrix"):

@@ -263,3 +263,20 @@ def test_an_interrupted_full_run_resumes_its_training_and_stores_what_an_uninter
     for resumed, straight in zip(values["per_seed"], in_one_go["per_seed"], strict=True):
         assert resumed["final_loss"] == straight["final_loss"]
         assert resumed["r2"] == straight["r2"]
+
+
+def test_decoder_baselines_on_pixels_train_with_one_call_per_step_on_cpu(monkeypatch):
+    """VAE and DMS on images use fit(loop="python") on CPU (their transposed convolutions are slow
+    inside a lax.scan body there); everything else, and every method on another backend, scans."""
+    import jax
+
+    pixels, features = (18, 18, 1), (8,)
+    for name in ("acf", "gcl", "markov", "dms", "vae"):
+        method = factorization.METHODS[name](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
+        expected = "python" if name in ("dms", "vae") and jax.default_backend() == "cpu" else "scan"
+        assert factorization.training_loop(method, pixels) == expected, name
+    vector_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["dbn_diagonal"], 5, features)
+    assert factorization.training_loop(vector_vae, features) == "scan"
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    pixel_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
+    assert factorization.training_loop(pixel_vae, pixels) == "scan"

@@ -56,6 +56,18 @@ def test_chunking_does_not_change_the_result():
     np.testing.assert_allclose(a.losses, b.losses, rtol=1e-5)
 
 
+@pytest.mark.parametrize("seeds", [None, [0, 5]])
+def test_the_python_loop_runs_the_same_steps_as_the_scan(seeds):
+    kwargs = dict(steps=23, batch_size=32, progress=False, chunk_size=10, seeds=seeds)  # uneven last chunk
+    scanned = fit(_loss, _init, _DATA, loop="scan", **kwargs)
+    looped = fit(_loss, _init, _DATA, loop="python", **kwargs)
+    assert looped.losses.shape == scanned.losses.shape and set(looped.aux) == set(scanned.aux)
+    np.testing.assert_allclose(looped.losses, scanned.losses, rtol=1e-5)
+    np.testing.assert_allclose(looped.aux["max_abs"], scanned.aux["max_abs"], rtol=1e-5)
+    jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6),
+                           looped.params, scanned.params)
+
+
 def test_vmapped_seeds_match_sequential_runs():
     together = fit(_loss, _init, _DATA, steps=60, batch_size=32, seeds=[0, 5], progress=False)
     assert together.losses.shape == (2, 60) and together.seeds == (0, 5)
@@ -95,6 +107,7 @@ def test_divergence_names_the_step_and_keeps_finite_params():
     (dict(steps=5, batch_size=8, seeds=[1, 1]), ValueError, "distinct"),
     (dict(steps=5, batch_size=8, seed=1.5), TypeError, "seed"),
     (dict(steps=5, batch_size=8, learning_rate=float("nan")), ValueError, "learning_rate"),
+    (dict(steps=5, batch_size=8, loop="while"), ValueError, "loop must be one of"),
 ])
 def test_bad_arguments_fail_before_compiling(kwargs, error, message):
     with pytest.raises(error, match=message):

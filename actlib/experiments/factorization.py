@@ -219,6 +219,21 @@ def training_state(cell: FactorizationCell) -> TrainingState:
     return TrainingState(training_state_dir() / f"{tag}.npz", tag=tag)
 
 
+def training_loop(method, obs_shape) -> str:
+    """The :func:`actlib.train.fit` loop for ``method`` on observations of ``obs_shape``:
+    ``"python"`` for a method with a CNN decoder (VAE, DMS on pixels) on XLA's CPU backend, where
+    its transposed convolutions ran 2.5x slower inside a ``lax.scan`` body than as one jitted call
+    per step (jax-ml/jax#12868; the README's benchmarks), ``"scan"`` otherwise."""
+    import jax
+
+    from actlib.nn.decoders import decoder_kind
+
+    kind = getattr(method.config, "decoder", None)
+    if kind is None or jax.default_backend() != "cpu":
+        return "scan"
+    return "python" if decoder_kind(obs_shape, kind) == "cnn" else "scan"
+
+
 def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
                resume: bool = False) -> TrainedCell:
     """Collect the cell's data and train all its seeds at once.
@@ -243,7 +258,8 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: in
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
     result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,
                  seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
-                 desc=f"{cell.method} on {cell.domain}", state=training_state(cell) if resume else None)
+                 desc=f"{cell.method} on {cell.domain}", state=training_state(cell) if resume else None,
+                 loop=training_loop(method, train.obs.shape[1:]))
     subset = None
     if keep_train:
         chosen = np.random.default_rng(cell.data_seed).permutation(len(train))[:keep_train]

@@ -84,6 +84,18 @@ class CNNDecoder(nn.Module):
 DECODER_KINDS = ("auto", "mlp", "cnn")
 
 
+def decoder_kind(obs_shape: Sequence[int], kind: str = "auto") -> str:
+    """The decoder :func:`make_decoder` builds for ``obs_shape`` and ``kind``: ``"cnn"`` or ``"mlp"``."""
+    shape = tuple(int(d) for d in obs_shape)
+    if kind not in DECODER_KINDS:
+        raise ValueError(f"unknown decoder kind {kind!r}; expected one of {DECODER_KINDS}")
+    if len(shape) not in (1, 3):
+        raise ValueError(f"observations must be [d_x] features or [H, W, C] images; got shape {shape}")
+    if kind == "cnn" and len(shape) != 3:
+        raise ValueError(f"a CNN decoder needs [H, W, C] images; got shape {shape}")
+    return "cnn" if kind == "cnn" or (kind == "auto" and len(shape) == 3) else "mlp"
+
+
 def make_decoder(obs_shape: Sequence[int], *, kind: str = "auto", **kwargs) -> nn.Module:
     """A decoder for observations of shape ``obs_shape`` (``[d_x]`` or ``[H, W, C]``).
 
@@ -93,12 +105,6 @@ def make_decoder(obs_shape: Sequence[int], *, kind: str = "auto", **kwargs) -> n
     needs images.
     """
     shape = tuple(int(d) for d in obs_shape)
-    if kind not in DECODER_KINDS:
-        raise ValueError(f"unknown decoder kind {kind!r}; expected one of {DECODER_KINDS}")
-    if len(shape) not in (1, 3):
-        raise ValueError(f"observations must be [d_x] features or [H, W, C] images; got shape {shape}")
-    if kind == "cnn" and len(shape) != 3:
-        raise ValueError(f"a CNN decoder needs [H, W, C] images; got shape {shape}")
-    if kind == "cnn" or (kind == "auto" and len(shape) == 3):
+    if decoder_kind(shape, kind) == "cnn":
         return CNNDecoder(shape, **kwargs)
     return MLPDecoder(shape, **kwargs)
