@@ -2,7 +2,8 @@
 
 The loop follows the purejaxrl pattern: each chunk of optimisation steps is a ``jax.lax.scan``
 inside ``jax.jit``, so Python runs once per chunk (to update the progress bar and check the loss),
-never once per step. Minibatches are drawn uniformly at random, with replacement across steps, on
+never once per step. ``loop="python"`` runs a chunk as one jitted call per step instead, for models
+that XLA's CPU backend runs slowly inside a loop body (CNN decoders). Minibatches are drawn uniformly at random, with replacement across steps, on
 device inside the scan. Several seeds train at once with ``jax.vmap`` over PRNG keys. Given a
 :class:`actlib.training_state.TrainingState`, the loop saves its state between chunks and resumes
 from it, so a run longer than a sitting can be finished in several.
