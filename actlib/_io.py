@@ -1,4 +1,4 @@
-"""Small, safe file primitives shared by the cache, the asset registry and the results store.
+"""Small, safe file primitives shared by the caches, the asset registry and the results store.
 
 Every write goes to a temporary file in the destination folder and is moved into place with
 ``os.replace`` (atomic on POSIX), so a crash never leaves a half-written file under the final
@@ -18,6 +18,17 @@ from pathlib import Path
 import numpy as np
 
 _CHUNK = 1 << 20
+
+ENV_CACHE = "ACTLIB_CACHE"
+
+
+def cache_root() -> Path:
+    """The root of every actlib cache: ``$ACTLIB_CACHE`` if set and non-empty, else ``~/.cache/actlib``.
+
+    Each cache keeps its own sub-folder (``datasets``, ``assets``, ``training``,
+    ``rerun_web_viewer``); the variable is read on every call so tests and users can redirect it.
+    """
+    return Path(os.environ.get(ENV_CACHE) or Path.home() / ".cache" / "actlib")
 
 
 def sha256_bytes(data: bytes) -> str:

@@ -21,10 +21,9 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
-from actlib._io import atomic_write_bytes, sha256_bytes, sha256_file
+from actlib._io import atomic_write_bytes, cache_root, sha256_bytes, sha256_file
 
 ENV_ASSETS = "ACTLIB_ASSETS"
-ENV_CACHE = "ACTLIB_CACHE"
 
 _ABS_MDP = "https://raw.githubusercontent.com/rafarodsa/abs-mdp/959622e10369086d5086b146056bd82f64db87f7"
 _RLPY = "https://raw.githubusercontent.com/rlpy/rlpy/master/rlpy/Domains/PinballConfigs"
@@ -121,8 +120,7 @@ def get(name: str) -> Asset:
 
 def cache_dir() -> Path:
     """Folder for downloaded assets: ``$ACTLIB_CACHE/assets`` or ``~/.cache/actlib/assets``."""
-    root = os.environ.get(ENV_CACHE) or Path.home() / ".cache" / "actlib"
-    return Path(root) / "assets"
+    return cache_root() / "assets"
 
 
 def _candidates(asset: Asset) -> list[Path]:

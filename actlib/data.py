@@ -19,7 +19,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from actlib._io import atomic_write_bytes, atomic_write_json, load_npz, npz_bytes, sha256_file
+from actlib._io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    cache_root,
+    load_npz,
+    npz_bytes,
+    sha256_file,
+)
 
 __all__ = [
     "Transitions",
@@ -281,7 +288,6 @@ def random_mlp_mixing(key, d_in: int, d_out: int, depth: int = 3) -> MLPMixing:
 # --------------------------------------------------------------------------------------------
 # Dataset cache: npz keyed by a config hash, written atomically, verified by sha256 on load.
 
-ENV_CACHE = "ACTLIB_CACHE"
 _CACHE_FORMAT = 1
 
 
@@ -300,8 +306,7 @@ def dataset_cache_path(name: str, config: Mapping[str, Any], *, root: str | os.P
     """Where :func:`cached_dataset` stores ``name`` built with ``config``."""
     if not name or not name.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"dataset name must be alphanumeric with '-' or '_'; got {name!r}")
-    base = Path(root) if root is not None else Path(
-        os.environ.get(ENV_CACHE) or Path.home() / ".cache" / "actlib") / "datasets"
+    base = Path(root) if root is not None else cache_root() / "datasets"
     return base / f"{name}-{config_hash(config)}.npz"
 
 

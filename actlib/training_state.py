@@ -29,18 +29,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from actlib._io import atomic_write_bytes, load_npz, npz_bytes
+from actlib._io import atomic_write_bytes, cache_root, load_npz, npz_bytes
 
 __all__ = ["TrainingState", "SavedProgress", "training_state_dir"]
 
 _FORMAT = 1
 _META = "__meta__"
-ENV_CACHE = "ACTLIB_CACHE"
 
 
 def training_state_dir() -> Path:
     """Default folder of training states: ``$ACTLIB_CACHE/training`` or ``~/.cache/actlib/training``."""
-    return Path(os.environ.get(ENV_CACHE) or Path.home() / ".cache" / "actlib") / "training"
+    return cache_root() / "training"
 
 
 class SavedProgress(NamedTuple):

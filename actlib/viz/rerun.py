@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from actlib._io import atomic_write_bytes, cache_root
+
 __all__ = [
     "PHASE_COLOURS",
     "CUBE_COLOURS",
@@ -412,8 +414,7 @@ def show_in_notebook(data, episode: int, latents=None, *, latent_blocks=None, ma
         return viewer
     from IPython.display import IFrame
 
-    folder = Path(viewer_dir) if viewer_dir is not None else Path(
-        os.environ.get("ACTLIB_CACHE") or Path.home() / ".cache" / "actlib") / "rerun_web_viewer"
+    folder = Path(viewer_dir) if viewer_dir is not None else cache_root() / "rerun_web_viewer"
     index = folder / "index.html"
     if not ((folder / "re_viewer_bg.wasm").is_file() and index.is_file()
             and FETCH_GUARD_MARKER in index.read_text(encoding="utf-8", errors="replace")):
@@ -500,8 +501,6 @@ def export_web_viewer(folder: str | os.PathLike, *, timeout: float = 120.0) -> l
     import sys
     import time
     import urllib.request
-
-    from actlib._io import atomic_write_bytes
 
     folder = Path(folder)
     with socket.socket() as probe:
