@@ -26,8 +26,10 @@ output is one table (benchmark | figure | unit or note), every ratio computed in
 
   The step sees one fixed minibatch, so only the shapes of the data matter: every mode uses the
   quick cell's dataset (cached after its first collection).
-* ``seeds``: 5 seeds of ACF on Grid2D trained at once under ``jax.vmap`` (``fit(seeds=...)``)
-  against 5 single-seed steps one after the other (steady-state step time).
+* ``seeds``: one full-mode training step of Chapter 3's cells (ACF on Grid2D and FourRooms, GCL
+  and VAE on Taxi; batch 128) for 5 seeds at once under ``jax.vmap`` against 5 single-seed steps
+  one after the other: ``fit``'s ``seed_batching="vmap"`` and ``"sequential"`` (steady-state
+  step time).
 * ``loop``: one training step of ACF and of the VAE baseline on Grid2D's pixels (Chapter 3's
   cells: batch 128), run as its own jitted call and inside a ``jax.lax.scan`` of 10 steps, the way
   :func:`actlib.train.fit` runs a chunk with ``loop="python"`` and ``loop="scan"``. On XLA's CPU
@@ -235,12 +237,10 @@ def _compile_step(loss_fn, init_fn, data, batch_size: int, n_seeds: int | None =
     return _CompiledStep(executable, params, state, key_of)
 
 
-def _step_seconds(loss_fn, init_fn, data, batch_size: int, repeats: int, iters: int | None = None,
-                  n_seeds: int | None = None) -> float:
+def _step_seconds(loss_fn, init_fn, data, batch_size: int, repeats: int, iters: int | None = None) -> float:
     """Median seconds of one jitted training step (gradient + AdamW update) on a fixed minibatch,
-    excluding compilation: the same step that :func:`actlib.train.fit` scans over. With
-    ``n_seeds``, one step of that many independently initialised models under ``jax.vmap``."""
-    return _compile_step(loss_fn, init_fn, data, batch_size, n_seeds).seconds(repeats, iters)
+    excluding compilation: the same step that :func:`actlib.train.fit` scans over."""
+    return _compile_step(loss_fn, init_fn, data, batch_size).seconds(repeats, iters)
 
 
 class _StepCase(NamedTuple):
@@ -368,14 +368,26 @@ def bench_nms(repeats: int, env_name: str = "cube-double", *, modes: Sequence[st
                        compiler_options=compiler_options)
 
 
-def bench_seeds(repeats: int, domain: str = "grid2d", n_seeds: int = 5, batch: int = 128,
-                n: int = 4_096, iters: int | None = None) -> dict[str, float]:
-    """Seconds per training step: ``n_seeds`` seeds under one ``vmap`` vs one seed, times n_seeds."""
-    case = _acf_case(domain, "quick", n, batch)
-    one = _step_seconds(case.method.loss, case.method.init, case.data, batch, repeats, iters)
-    together = _step_seconds(case.method.loss, case.method.init, case.data, batch, repeats, iters, n_seeds=n_seeds)
-    return {"sequential_step_s": n_seeds * one, "vmap_step_s": together,
-            "speedup": n_seeds * one / together, "n_seeds": n_seeds}
+#: Chapter 3's full cells that :func:`bench_seeds` times: (domain, method).
+SEED_CELLS = (("grid2d", "acf"), ("fourrooms", "acf"), ("taxi", "gcl"), ("taxi", "vae"))
+
+
+def bench_seeds(repeats: int, cells: Sequence[tuple[str, str]] = SEED_CELLS, n_seeds: int = 5,
+                batch: int | None = None, n: int = 1_024, iters: int | None = None,
+                compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, float]]:
+    """Per ``"domain/method"`` cell (its full-mode step): seconds of one step of ``n_seeds`` seeds
+    under one ``vmap`` (``fit(seed_batching="vmap")``) against ``n_seeds`` times one single-seed
+    step (``seed_batching="sequential"``), and ``speedup``, the ratio (below 1: vmap is slower)."""
+    out = {}
+    for domain, method in cells:
+        case = _method_case(domain, method, n, batch)
+        one = _compile_step(case.method.loss, case.method.init, case.data, case.batch_size,
+                            compiler_options=compiler_options).seconds(repeats, iters)
+        together = _compile_step(case.method.loss, case.method.init, case.data, case.batch_size, n_seeds,
+                                 compiler_options=compiler_options).seconds(repeats, iters)
+        out[f"{domain}/{method}"] = {"sequential_step_s": n_seeds * one, "vmap_step_s": together,
+                                     "speedup": n_seeds * one / together, "n_seeds": n_seeds}
+    return out
 
 
 def _method_case(domain: str, method: str, n: int = 4_096, batch: int | None = None) -> _StepCase:
@@ -574,10 +586,13 @@ def _rows_nms(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return rows
 
 
-def _rows_seeds(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
-    return [(f"{f['n_seeds']} seeds, ACF on grid2d: sequential", f"{f['sequential_step_s'] * 1e3:.1f}", "ms/step"),
-            (f"{f['n_seeds']} seeds in one vmap", f"{f['vmap_step_s'] * 1e3:.1f}", "ms/step"),
-            ("  vmap speed-up", f"{f['speedup']:.2f}", "x")]
+def _rows_seeds(by_cell: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    rows = []
+    for cell, f in by_cell.items():
+        rows += [(f"{cell}, {f['n_seeds']} seeds: one after another / in one vmap",
+                  f"{f['sequential_step_s'] * 1e3:.1f} / {f['vmap_step_s'] * 1e3:.1f}", "ms per step of all seeds"),
+                 (f"  {cell}: vmap speed-up", f"{f['speedup']:.2f}", "x (below 1: vmap is slower)")]
+    return rows
 
 
 def _rows_loop(by_method: dict[str, Any], results: dict[str, Any]) -> list[Row]:

@@ -3,8 +3,10 @@
 The loop follows the purejaxrl pattern: each chunk of optimisation steps is a ``jax.lax.scan``
 inside ``jax.jit``, so Python runs once per chunk (to update the progress bar and check the loss),
 never once per step. ``loop="python"`` runs a chunk as one jitted call per step instead, for models
-that XLA's CPU backend runs slowly inside a loop body (CNN decoders). Minibatches are drawn uniformly at random, with replacement across steps, on
-device inside the scan. Several seeds train at once with ``jax.vmap`` over PRNG keys. Given a
+that XLA's CPU backend runs slowly inside a loop body (CNN decoders). Minibatches are drawn
+uniformly at random, with replacement across steps, on device inside the scan. Several seeds train
+at once with ``jax.vmap`` over PRNG keys, or one after another (``seed_batching="sequential"``,
+faster on CPU) with the same keys. Given a
 :class:`actlib.training_state.TrainingState`, the loop saves its state between chunks and resumes
 from it, so a run longer than a sitting can be finished in several.
 """
@@ -139,24 +141,54 @@ def _make_chunk_runner(loss_fn: LossFn, optimizer, data, n: int, batch_size: int
     return run, step
 
 
-def _python_loop_runner(step):
-    """The chunk runner of ``loop="python"``: the same steps, each one jitted call (all seeds under
-    one ``vmap``), step ``i`` with ``fold_in(key, i)`` as in the scan."""
-    one_step = jax.jit(jax.vmap(lambda carry, key, i: step(carry, jax.random.fold_in(key, i)),
-                                in_axes=(0, 0, None)))
+def _stack(trees, axis: int = 0):
+    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves, axis=axis), *trees)
+
+
+def _python_loop_runner(step, batched: bool):
+    """``(carry, key(s), start, length) -> (carry, outputs)`` of ``loop="python"``: the same steps
+    as the scan, each one jitted call, step ``i`` with ``fold_in(key, i)``. ``batched``: the carry
+    and key have a leading seed axis and every call runs all seeds under one ``vmap``."""
+    def keyed_step(carry, key, i):
+        return step(carry, jax.random.fold_in(key, i))
+
+    one_step = jax.jit(jax.vmap(keyed_step, in_axes=(0, 0, None)) if batched else keyed_step)
 
     def run_chunk(carry, keys, start, length):
         outputs = []
         for i in range(start, start + length):
             carry, out = one_step(carry, keys, i)
             outputs.append(out)
-        return carry, jax.tree_util.tree_map(lambda *per_step: jnp.stack(per_step, axis=1), *outputs)
+        return carry, _stack(outputs, axis=int(batched))
+
+    return run_chunk
+
+
+def _chunk_runner(run, step, loop: str, seed_batching: str):
+    """The function :func:`fit` calls once per chunk: ``(carry, keys, start, length) ->
+    (carry, (losses, aux))`` with a leading seed axis on the carry, the keys and the outputs.
+
+    ``seed_batching="vmap"`` runs every seed in each compiled call; ``"sequential"`` runs the
+    chunk of one seed after another with the unbatched program, slicing the seed out of the carry
+    and stacking the results back, so the carry (and a saved training state) looks the same."""
+    if seed_batching == "vmap":
+        if loop == "scan":
+            return jax.jit(jax.vmap(run, in_axes=(0, 0, None, None)), static_argnums=3)
+        return _python_loop_runner(step, batched=True)
+    run_one = jax.jit(run, static_argnums=3) if loop == "scan" else _python_loop_runner(step, batched=False)
+
+    def run_chunk(carry, keys, start, length):
+        per_seed = [run_one(jax.tree_util.tree_map(lambda x, s=s: x[s], carry), keys[s], start, length)
+                    for s in range(len(keys))]
+        return _stack([c for c, _ in per_seed]), _stack([out for _, out in per_seed])
 
     return run_chunk
 
 
 #: Ways :func:`fit` runs a chunk of steps.
 LOOPS = ("scan", "python")
+#: Ways :func:`fit` runs several seeds.
+SEED_BATCHINGS = ("vmap", "sequential")
 
 
 def fit(
@@ -176,6 +208,7 @@ def fit(
     desc: str | None = None,
     state: TrainingState | None = None,
     loop: str = "scan",
+    seed_batching: str = "vmap",
 ) -> FitResult:
     """Train ``init_fn``'s parameters to minimise ``loss_fn`` on random minibatches of ``data``.
 
@@ -203,6 +236,11 @@ def fit(
             XLA's CPU backend, convolutions whose input gradients are taken (a CNN decoder) run
             about 2.5x slower inside a loop body than in their own call (jax-ml/jax#12868;
             ``benchmarks`` in the README): use ``"python"`` for those models there.
+        seed_batching: how ``seeds`` train: ``"vmap"`` runs all seeds in one batched program per
+            chunk (or step); ``"sequential"`` runs the chunk of each seed in turn with the
+            unbatched program. Both use the same keys and give the same result up to rounding;
+            on XLA's CPU backend the batched convolutions of a ``vmap`` over seeds ran 1.4-1.8x
+            slower than the seeds one after another (``python -m actlib.bench --only seeds``).
         state: a :class:`~actlib.training_state.TrainingState`: resume from its file when it holds
             this training (same tag, steps, batch size, seeds, dataset size, optimiser settings and
             parameter layout), and save to it every ``state.save_every_s`` seconds and after the
@@ -217,6 +255,8 @@ def fit(
     """
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}; got {loop!r}")
+    if seed_batching not in SEED_BATCHINGS:
+        raise ValueError(f"seed_batching must be one of {SEED_BATCHINGS}; got {seed_batching!r}")
     steps = _check_positive_int("steps", steps)
     batch_size = _check_positive_int("batch_size", batch_size)
     n = _dataset_size(data)
@@ -242,10 +282,7 @@ def fit(
 
     keys = jnp.stack([jax.random.key(s) for s in seed_list])
     carry, train_keys = jax.jit(jax.vmap(init_one))(keys)
-    if loop == "scan":
-        run_chunk = jax.jit(jax.vmap(run, in_axes=(0, 0, None, None)), static_argnums=3)
-    else:
-        run_chunk = _python_loop_runner(step)
+    run_chunk = _chunk_runner(run, step, loop, seed_batching)
 
     losses: list[np.ndarray] = []
     aux_history: list[dict[str, np.ndarray]] = []

@@ -66,6 +66,17 @@ def test_loop_benchmark_on_tiny_sizes():
     assert len(bench._rows_loop(by_method, {})) == 4
 
 
+def test_seed_batching_benchmark_on_tiny_sizes():
+    by_cell = bench.bench_seeds(1, cells=(("grid2d", "acf"), ("grid2d", "vae")), n_seeds=2, n=64, batch=16,
+                                iters=2, **FAST)
+    assert list(by_cell) == ["grid2d/acf", "grid2d/vae"]
+    for figures in by_cell.values():
+        assert figures["n_seeds"] == 2
+        assert all(math.isfinite(figures[k]) and figures[k] > 0 for k in ("sequential_step_s", "vmap_step_s"))
+        assert figures["speedup"] == pytest.approx(figures["sequential_step_s"] / figures["vmap_step_s"])
+    assert len(bench._rows_seeds(by_cell, {})) == 4
+
+
 def test_metric_scaling_on_tiny_sizes():
     out = bench.bench_metrics(1, ns=(40, 80), ks=(2, 3), k_at=2, n_at=40, r2_kwargs={"regressor": "linear"})
     for name in ("r2_matrix", "mi_matrix"):

@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import pytest
 
 from actlib import reproduce
@@ -36,6 +37,8 @@ def test_run_cell_scores_every_seed():
     mean, half = values["summary"]["diag"]
     assert mean == pytest.approx(sum(r["diag"] for r in values["per_seed"]) / 2)
     assert half is not None and half >= 0
+    on_cpu = jax.default_backend() == "cpu"
+    assert values["execution"] == {"loop": "scan", "seed_batching": "sequential" if on_cpu else "vmap"}
     json.dumps(values)  # JSON-ready
 
 
@@ -265,18 +268,19 @@ def test_an_interrupted_full_run_resumes_its_training_and_stores_what_an_uninter
         assert resumed["r2"] == straight["r2"]
 
 
-def test_decoder_baselines_on_pixels_train_with_one_call_per_step_on_cpu(monkeypatch):
-    """VAE and DMS on images use fit(loop="python") on CPU (their transposed convolutions are slow
-    inside a lax.scan body there); everything else, and every method on another backend, scans."""
-    import jax
-
+def test_training_execution_follows_the_backend(monkeypatch):
+    """On CPU: VAE and DMS on images use fit(loop="python") (their transposed convolutions are slow
+    inside a lax.scan body there), everything else scans, and seeds train one after another. On an
+    accelerator every method scans with its seeds in one vmap."""
     pixels, features = (18, 18, 1), (8,)
+    on_cpu = jax.default_backend() == "cpu"
     for name in ("acf", "gcl", "markov", "dms", "vae"):
         method = factorization.METHODS[name](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
-        expected = "python" if name in ("dms", "vae") and jax.default_backend() == "cpu" else "scan"
-        assert factorization.training_loop(method, pixels) == expected, name
+        expected = {"loop": "python" if name in ("dms", "vae") and on_cpu else "scan",
+                    "seed_batching": "sequential" if on_cpu else "vmap"}
+        assert factorization.training_execution(method, pixels) == expected, name
     vector_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["dbn_diagonal"], 5, features)
-    assert factorization.training_loop(vector_vae, features) == "scan"
+    assert factorization.training_execution(vector_vae, features)["loop"] == "scan"
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     pixel_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
-    assert factorization.training_loop(pixel_vae, pixels) == "scan"
+    assert factorization.training_execution(pixel_vae, pixels) == {"loop": "scan", "seed_batching": "vmap"}

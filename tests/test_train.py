@@ -78,6 +78,32 @@ def test_vmapped_seeds_match_sequential_runs():
         np.testing.assert_allclose(together.losses[row], alone.losses, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("loop", ["scan", "python"])
+def test_sequential_seed_batching_matches_vmap(loop):
+    kwargs = dict(steps=23, batch_size=32, progress=False, chunk_size=10, seeds=[0, 5], loop=loop)
+    batched = fit(_loss, _init, _DATA, seed_batching="vmap", **kwargs)
+    sequential = fit(_loss, _init, _DATA, seed_batching="sequential", **kwargs)
+    assert sequential.losses.shape == batched.losses.shape == (2, 23) and sequential.seeds == (0, 5)
+    np.testing.assert_allclose(sequential.losses, batched.losses, rtol=1e-5)
+    np.testing.assert_allclose(sequential.aux["max_abs"], batched.aux["max_abs"], rtol=1e-5)
+    jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6),
+                           sequential.params, batched.params)
+    assert not np.allclose(sequential.losses[0], sequential.losses[1])  # the seeds really differ
+
+
+def test_sequential_seed_batching_of_one_seed_returns_unbatched_results():
+    alone = fit(_loss, _init, _DATA, steps=12, batch_size=32, seed=3, progress=False)
+    sequential = fit(_loss, _init, _DATA, steps=12, batch_size=32, seed=3, progress=False,
+                     seed_batching="sequential")
+    assert sequential.losses.shape == (12,)
+    np.testing.assert_allclose(sequential.losses, alone.losses, rtol=1e-5)
+
+
+def test_unknown_seed_batching_is_refused():
+    with pytest.raises(ValueError, match="seed_batching must be one of"):
+        fit(_loss, _init, _DATA, steps=2, batch_size=8, seed_batching="pmap", progress=False)
+
+
 def test_fit_accepts_transitions_and_scalar_losses():
     n = 64
     data = Transitions(obs=_X[:n], action=np.zeros(n, np.int32), next_obs=_X[:n],

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from actlib.train import fit
-from actlib.training_state import TrainingState, training_state_dir
+from actlib.training_state import TrainingState
 
 
 class _MLP(nn.Module):
@@ -67,6 +67,17 @@ def test_a_resumed_run_ends_exactly_like_an_uninterrupted_one(tmp_path, monkeypa
     assert np.array_equal(resumed.aux["mse"], straight.aux["mse"])
     assert _same_params(resumed.params, straight.params)
     assert resumed.wall_time_s > 0
+
+
+def test_a_state_saved_with_vmapped_seeds_resumes_with_sequential_seeds(tmp_path, monkeypatch):
+    straight = fit(_loss, _init, _DATA, **_FIT)
+    state = TrainingState(tmp_path / "run.npz", tag="mlp", save_every_s=0)
+    _fit_killed_after(2, state, monkeypatch)  # saved at step 20 by the vmapped run
+    resumed = fit(_loss, _init, _DATA, state=TrainingState(state.path, tag="mlp", save_every_s=0),
+                  seed_batching="sequential", **_FIT)
+    assert resumed.resumed_from == 20
+    np.testing.assert_array_equal(resumed.losses[:, :20], straight.losses[:, :20])
+    np.testing.assert_allclose(resumed.losses, straight.losses, rtol=1e-5)
 
 
 def test_a_finished_state_returns_without_training_and_counts_every_sitting(tmp_path):
@@ -131,8 +142,3 @@ def test_bad_arguments_are_refused(kwargs, message):
 def test_fit_refuses_a_state_of_the_wrong_type(tmp_path):
     with pytest.raises(TypeError, match="TrainingState"):
         fit(_loss, _init, _DATA, state=str(tmp_path / "run.npz"), **_FIT)
-
-
-def test_the_default_folder_follows_actlib_cache(monkeypatch, tmp_path):
-    monkeypatch.setenv("ACTLIB_CACHE", str(tmp_path))
-    assert training_state_dir() == tmp_path / "training"

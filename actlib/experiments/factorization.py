@@ -198,6 +198,7 @@ class TrainedCell(NamedTuple):
     train_s: float
     train_subset: Any = None  # Transitions: a random subset of the training data, if kept
     resumed_from: int = 0     # the step training resumed from (0: trained in one sitting)
+    execution: dict[str, str] | None = None  # fit's loop and seed_batching (training_execution)
 
     def seed_params(self, index: int):
         """Parameters of the ``index``-th seed."""
@@ -219,24 +220,32 @@ def training_state(cell: FactorizationCell) -> TrainingState:
     return TrainingState(training_state_dir() / f"{tag}.npz", tag=tag)
 
 
-def training_loop(method, obs_shape) -> str:
-    """The :func:`actlib.train.fit` loop for ``method`` on observations of ``obs_shape``:
-    ``"python"`` for a method with a CNN decoder (VAE, DMS on pixels) on XLA's CPU backend, where
-    its transposed convolutions ran 2.5x slower inside a ``lax.scan`` body than as one jitted call
-    per step (jax-ml/jax#12868; the README's benchmarks), ``"scan"`` otherwise."""
+def training_execution(method, obs_shape) -> dict[str, str]:
+    """How :func:`actlib.train.fit` runs ``method`` on observations of ``obs_shape``: its
+    ``loop`` and ``seed_batching`` arguments, chosen per backend (the same steps and keys either
+    way, so the result changes only by rounding; see the README's benchmarks).
+
+    On XLA's CPU backend: ``loop="python"`` for a method with a CNN decoder (VAE, DMS on pixels),
+    whose transposed convolutions ran 2.5x slower inside a ``lax.scan`` body than as one jitted
+    call per step (jax-ml/jax#12868), and ``seed_batching="sequential"``, since the batched
+    convolutions of a ``vmap`` over seeds ran 1.4-1.8x slower than the seeds one after another.
+    On an accelerator: ``"scan"`` and ``"vmap"``, which keep it busy.
+    """
     import jax
 
     from actlib.nn.decoders import decoder_kind
 
+    if jax.default_backend() != "cpu":
+        return {"loop": "scan", "seed_batching": "vmap"}
     kind = getattr(method.config, "decoder", None)
-    if kind is None or jax.default_backend() != "cpu":
-        return "scan"
-    return "python" if decoder_kind(obs_shape, kind) == "cnn" else "scan"
+    cnn_decoder = kind is not None and decoder_kind(obs_shape, kind) == "cnn"
+    return {"loop": "python" if cnn_decoder else "scan", "seed_batching": "sequential"}
 
 
 def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
                resume: bool = False) -> TrainedCell:
-    """Collect the cell's data and train all its seeds at once.
+    """Collect the cell's data and train all its seeds (in one ``vmap`` on an accelerator, one
+    after another on CPU: :func:`training_execution`).
 
     ``keep_train``: keep this many training transitions (a random subset drawn with
     ``data_seed``) in :attr:`TrainedCell.train_subset`, e.g. for Nash-ACF's second phase.
@@ -256,16 +265,17 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: in
     method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], n_actions, train.obs.shape[1:],
                                   input_mean=observation_mean(train.obs), **dict(cell.method_config))
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
+    execution = training_execution(method, train.obs.shape[1:])
     result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,
                  seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
                  desc=f"{cell.method} on {cell.domain}", state=training_state(cell) if resume else None,
-                 loop=training_loop(method, train.obs.shape[1:]))
+                 **execution)
     subset = None
     if keep_train:
         chosen = np.random.default_rng(cell.data_seed).permutation(len(train))[:keep_train]
         subset = train.take(np.sort(chosen))
     return TrainedCell(cell, method, result.params, evaluation, result.losses, collect_s,
-                       result.wall_time_s, subset, result.resumed_from)
+                       result.wall_time_s, subset, result.resumed_from, execution)
 
 
 def score_latents(z, states, *, seed: int, baseline=None) -> dict[str, Any]:
@@ -325,6 +335,8 @@ def score_cell(trained: TrainedCell, *, baseline=None) -> dict[str, Any]:
                      "transitions_per_s": cell.steps * cell.batch_size * len(cell.seeds) / trained.train_s,
                      "total": trained.collect_s + trained.train_s + score_s},
     }
+    if trained.execution:
+        result["execution"] = dict(trained.execution)
     if trained.resumed_from:  # trained over several sittings; train_s counts all of them
         result["resumed_from_step"] = trained.resumed_from
     if baseline is not None:
