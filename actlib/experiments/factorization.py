@@ -228,7 +228,7 @@ def training_execution(method, obs_shape) -> dict[str, str]:
     On XLA's CPU backend: ``loop="python"`` for a method with a CNN decoder (VAE, DMS on pixels),
     whose transposed convolutions ran 2.5x slower inside a ``lax.scan`` body than as one jitted
     call per step (jax-ml/jax#12868), and ``seed_batching="sequential"``, since the batched
-    convolutions of a ``vmap`` over seeds ran 1.4-1.8x slower than the seeds one after another.
+    convolutions of a ``vmap`` over seeds ran 1.4-1.7x slower than the seeds one after another.
     On an accelerator: ``"scan"`` and ``"vmap"``, which keep it busy.
     """
     import jax
