@@ -239,7 +239,7 @@ def fit(
         seed_batching: how ``seeds`` train: ``"vmap"`` runs all seeds in one batched program per
             chunk (or step); ``"sequential"`` runs the chunk of each seed in turn with the
             unbatched program. Both use the same keys and give the same result up to rounding;
-            on XLA's CPU backend the batched convolutions of a ``vmap`` over seeds ran 1.4-1.8x
+            on XLA's CPU backend the batched convolutions of a ``vmap`` over seeds ran 1.4-1.7x
             slower than the seeds one after another (``python -m actlib.bench --only seeds``).
         state: a :class:`~actlib.training_state.TrainingState`: resume from its file when it holds
             this training (same tag, steps, batch size, seeds, dataset size, optimiser settings and
