@@ -586,22 +586,25 @@ def _rows_nms(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return rows
 
 
+def _two_way_rows(label: str, ways: str, first_s: float, second_s: float, unit: str,
+                  ratio_name: str, ratio: float, ratio_note: str) -> list[Row]:
+    """Two rows: the same step timed two ways (``first_s / second_s`` in ms), then their ratio."""
+    return [(f"{label}, {ways}", f"{first_s * 1e3:.1f} / {second_s * 1e3:.1f}", unit),
+            (f"  {label}: {ratio_name}", f"{ratio:.2f}", ratio_note)]
+
+
 def _rows_seeds(by_cell: dict[str, Any], results: dict[str, Any]) -> list[Row]:
-    rows = []
-    for cell, f in by_cell.items():
-        rows += [(f"{cell}, {f['n_seeds']} seeds: one after another / in one vmap",
-                  f"{f['sequential_step_s'] * 1e3:.1f} / {f['vmap_step_s'] * 1e3:.1f}", "ms per step of all seeds"),
-                 (f"  {cell}: vmap speed-up", f"{f['speedup']:.2f}", "x (below 1: vmap is slower)")]
-    return rows
+    return [row for cell, f in by_cell.items()
+            for row in _two_way_rows(f"{cell}, {f['n_seeds']} seeds", "one after another / in one vmap",
+                                     f["sequential_step_s"], f["vmap_step_s"], "ms per step of all seeds",
+                                     "vmap speed-up", f["speedup"], "x (below 1: vmap is slower)")]
 
 
 def _rows_loop(by_method: dict[str, Any], results: dict[str, Any]) -> list[Row]:
-    rows = []
-    for method, f in by_method.items():
-        rows += [(f"{method} on grid2d, one jitted call per step / in a lax.scan",
-                  f"{f['call_step_s'] * 1e3:.1f} / {f['scan_step_s'] * 1e3:.1f}", "ms/step"),
-                 (f"  {method}: scan / call", f"{f['scan_slowdown']:.2f}", "x (above 1: the scan is slower)")]
-    return rows
+    return [row for method, f in by_method.items()
+            for row in _two_way_rows(f"{method} on grid2d", "one jitted call per step / in a lax.scan",
+                                     f["call_step_s"], f["scan_step_s"], "ms/step",
+                                     "scan / call", f["scan_slowdown"], "x (above 1: the scan is slower)")]
 
 
 def _rows_nash(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
