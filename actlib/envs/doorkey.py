@@ -25,6 +25,10 @@ key in front; toggle on the door unlocks and opens it when the agent holds the k
 opens a closed door or closes an open one. Tests replay random action sequences in Minigrid itself
 and compare states and frames.
 
+Opt-in ``reclosable_door=False`` makes opening irreversible, as in NAVIX (toggle never closes an open
+door; ``docs/reference/minigrid_reference.md`` §1.1), so ``door_state`` only goes locked -> open
+under Minigrid's own starts.
+
 Reward 1.0 and ``terminated=True`` on stepping onto the goal (``terminate_at_goal``, default True;
 Minigrid's rule without its time discount), else 0; truncation after ``max_steps`` (default 100).
 
@@ -69,6 +73,8 @@ class DoorKey(BatchEnv):
         exploring_starts: spread resets over the key/door stages (default True).
         stage_probs: probabilities of stages (a)-(d) for exploring starts.
         terminate_at_goal: end the episode with reward 1 on reaching the goal (default True).
+        reclosable_door: toggling an open door closes it (Minigrid, default True); False: NAVIX's
+            irreversible opening.
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_tile_size``: cell size of ``render()``.
     """
@@ -79,7 +85,7 @@ class DoorKey(BatchEnv):
     def __init__(self, *, size: int = 8, tile_size: int = 6, exploring_starts: bool = True,
                  stage_probs: tuple[float, ...] = (0.4, 0.2, 0.2, 0.2),
                  terminate_at_goal: bool = True, max_steps: int = 100,
-                 render_mode: str | None = None, render_tile_size: int = 32):
+                 render_mode: str | None = None, render_tile_size: int = 32, reclosable_door: bool = True):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
         self.size = positive_int("size", size)
         if self.size < 5:
@@ -92,6 +98,7 @@ class DoorKey(BatchEnv):
             raise ValueError(f"stage_probs must be 4 probabilities summing to 1; got {stage_probs}")
         self.stage_probs = probs
         self.terminate_at_goal = bool(terminate_at_goal)
+        self.reclosable_door = bool(reclosable_door)
         side = self.size * self.tile_size
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._mg = DoorKeyEnv(size=self.size, max_steps=10**9)  # layout generator and test reference
@@ -158,7 +165,7 @@ class DoorKey(BatchEnv):
         new_key = has_key | ((actions == PICKUP) & key_in_front)
         toggle = (actions == TOGGLE) & door_in_front
         opened = toggle & ((door_state == mg.DOOR_CLOSED) | ((door_state == mg.DOOR_LOCKED) & has_key))
-        closed = toggle & (door_state == mg.DOOR_OPEN)
+        closed = toggle & (door_state == mg.DOOR_OPEN) & self.reclosable_door
         new_door = np.where(opened, mg.DOOR_OPEN, np.where(closed, mg.DOOR_CLOSED, door_state))
         arrived = move & (code == mg.GOAL)
         terminated = arrived if self.terminate_at_goal else np.zeros(n, bool)

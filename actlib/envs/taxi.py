@@ -37,6 +37,16 @@ Exploring starts: a reset draws the taxi uniformly over the 25 cells, the goal u
 depots, and the passenger riding with probability ``p_riding`` (default 0.5), otherwise waiting at a
 uniformly drawn depot (possibly its goal), so riding and non-riding states are both well covered.
 
+Opt-in, the protocol of visgrid's ``TaxiEnv`` (Allen et al.; ``docs/reference/taxi_grid_reference.md``
+§1): ``starts="visgrid"`` places the passenger uniformly on any of the 25 cells; with probability
+:data:`VISGRID_P_TAXI_ON_PASSENGER` the taxi is put on the passenger's cell and then, with probability
+:data:`VISGRID_P_RIDING_GIVEN_ON`, the passenger rides (so P(riding) = 1/4 before rejection); otherwise
+the taxi is uniform; starts where the passenger already waits on its goal depot are re-drawn.
+``dropoff="anywhere"`` lets ``interact`` drop a riding passenger on any cell (visgrid's
+``depot_dropoff_only=False``), a delivery still being a drop on the goal depot. Either option makes
+the passenger's cell one of 25, and the image table grows to all 25 x 26 x 4 (taxi cell, passenger
+cell or riding, goal) states.
+
 Observation: ``uint8 [H, W, 3]``, ``H = W = 5 * cell_px + 2 * border_px`` (default 48 x 48 x 3).
 Following Fig. 3.3: the taxi is a hollow dark square; the passenger is a disk in the colour of its
 *goal* depot (R red, G green, Y yellow, B blue); while the passenger rides, the frame's border is
@@ -57,6 +67,7 @@ from actlib.envs._base import (
     BatchEnv,
     State,
     add_pixel_noise,
+    merge,
     non_negative,
     positive_int,
     probability,
@@ -71,6 +82,11 @@ DEPOT_COLOURS = np.array([[220, 40, 40], [30, 160, 60], [235, 185, 0], [40, 90, 
 EAST_WALLS = ((1, 0), (1, 1), (0, 3), (2, 3), (0, 4), (2, 4))
 MOVES = np.array([[0, 0], [0, -1], [0, 1], [-1, 0], [1, 0], [0, 0]], dtype=np.int64)
 INTERACT = 5
+#: visgrid's exploring starts: P(taxi starts on the passenger's cell), P(riding | taxi on it).
+VISGRID_P_TAXI_ON_PASSENGER = 0.5
+VISGRID_P_RIDING_GIVEN_ON = 0.5
+STARTS = ("depots", "visgrid")
+DROPOFFS = ("depot", "anywhere")
 
 _FLOOR = np.array([0.97, 0.97, 0.97], np.float32)
 _GRID_LINE = np.array([0.82, 0.82, 0.82], np.float32)
@@ -182,7 +198,11 @@ class Taxi(BatchEnv):
     """Visual Taxi with K = 6 factors; see the module docstring.
 
     Args:
-        p_riding: probability that a reset starts with the passenger in the taxi (default 0.5).
+        p_riding: probability that a reset starts with the passenger in the taxi (default 0.5;
+            ``starts="depots"`` only).
+        starts: ``"depots"`` (default: passenger at a depot or riding) or ``"visgrid"`` (passenger
+            on any cell, visgrid's exploring starts; see the module docstring).
+        dropoff: ``"depot"`` (default: drop only on a depot) or ``"anywhere"``.
         cell_px: pixels per grid cell in observations (default 8).
         border_px: width of the (striped while riding) frame border (default 4).
         noise_std: pixel noise std on the [0, 1] scale (default 0: clean images).
@@ -196,9 +216,17 @@ class Taxi(BatchEnv):
 
     def __init__(self, *, p_riding: float = 0.5, cell_px: int = 8, border_px: int = 4,
                  noise_std: float = 0.0, terminate_on_delivery: bool = False, max_steps: int = 100,
-                 render_mode: str | None = None, render_cell_px: int = 32):
+                 render_mode: str | None = None, render_cell_px: int = 32, starts: str = "depots",
+                 dropoff: str = "depot"):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
         self.p_riding = probability("p_riding", p_riding)
+        if starts not in STARTS:
+            raise ValueError(f"starts must be one of {STARTS}; got {starts!r}")
+        if dropoff not in DROPOFFS:
+            raise ValueError(f"dropoff must be one of {DROPOFFS}; got {dropoff!r}")
+        self.starts, self.dropoff = starts, dropoff
+        # The passenger can wait off the depots: index images by its cell, not by a depot.
+        self._anywhere = starts == "visgrid" or dropoff == "anywhere"
         self.cell_px = positive_int("cell_px", cell_px)
         self.border_px = positive_int("border_px", border_px)
         self.noise_std = non_negative("noise_std", noise_std)
@@ -209,24 +237,54 @@ class Taxi(BatchEnv):
         self._table = self._render_table()
         self._table_uint8 = add_pixel_noise(None, self._table, 0.0)
 
+    @property
+    def _n_where(self) -> int:
+        """Passenger placements of the image table: 4 depots (or 25 cells) plus riding."""
+        return (SIZE * SIZE if self._anywhere else 4) + 1
+
     def _render_table(self) -> np.ndarray:
-        """Clean images of all 25 x 5 x 4 states: taxi cell, passenger (4 depots or riding), goal."""
-        taxi_cell, where, goal = np.meshgrid(np.arange(SIZE * SIZE), np.arange(5), np.arange(4),
+        """Clean images of all 25 x W x 4 states: taxi cell, passenger placement, goal; the W
+        placements are the 4 depots (25 cells with the opt-in protocols), then riding."""
+        taxi_cell, where, goal = np.meshgrid(np.arange(SIZE * SIZE), np.arange(self._n_where), np.arange(4),
                                              indexing="ij")
         taxi_cell, where, goal = taxi_cell.ravel(), where.ravel(), goal.ravel()
         taxi = np.stack([taxi_cell % SIZE, taxi_cell // SIZE], axis=1)
-        riding = where == 4
-        passenger = np.where(riding[:, None], taxi, DEPOTS[np.minimum(where, 3)])
+        riding = where == self._n_where - 1
+        if self._anywhere:
+            waiting = np.stack([where % SIZE, np.minimum(where // SIZE, SIZE - 1)], axis=1)
+        else:
+            waiting = DEPOTS[np.minimum(where, 3)]
+        passenger = np.where(riding[:, None], taxi, waiting)
         return render_states(taxi, passenger, riding, goal, cell_px=self.cell_px,
                              border_px=self.border_px).astype(np.float32)
 
     def _index(self, st: State) -> np.ndarray:
         taxi_cell = st["taxi"][:, 1] * SIZE + st["taxi"][:, 0]
-        depot = _DEPOT_AT[st["passenger"][:, 0], st["passenger"][:, 1]]
-        where = np.where(st["riding"], 4, depot)
-        return (taxi_cell * 5 + where) * 4 + st["goal"]
+        if self._anywhere:
+            placement = st["passenger"][:, 1] * SIZE + st["passenger"][:, 0]
+        else:
+            placement = _DEPOT_AT[st["passenger"][:, 0], st["passenger"][:, 1]]
+        where = np.where(st["riding"], self._n_where - 1, placement)
+        return (taxi_cell * self._n_where + where) * 4 + st["goal"]
+
+    def _visgrid_reset(self, rng, n):
+        """visgrid's exploring starts (module docstring), goal starts re-drawn."""
+        passenger = rng.integers(0, SIZE, (n, 2))
+        on = rng.random(n) < VISGRID_P_TAXI_ON_PASSENGER
+        riding = on & (rng.random(n) < VISGRID_P_RIDING_GIVEN_ON)
+        taxi = np.where(on[:, None], passenger, rng.integers(0, SIZE, (n, 2)))
+        goal = rng.integers(0, 4, n)
+        solved = ~riding & np.all(passenger == DEPOTS[goal], axis=1)
+        if solved.any():
+            fresh = self._visgrid_reset(rng, int(solved.sum()))
+            return merge(dict(taxi=taxi, passenger=passenger, riding=riding, goal=goal,
+                              delivered=np.zeros(n, bool)), fresh, solved)
+        return {"taxi": taxi, "passenger": passenger, "riding": riding, "goal": goal,
+                "delivered": np.zeros(n, bool)}
 
     def batch_reset(self, rng, n):
+        if self.starts == "visgrid":
+            return self._visgrid_reset(rng, n)
         taxi = rng.integers(0, SIZE, (n, 2))
         goal = rng.integers(0, 4, n)
         riding = rng.random(n) < self.p_riding
@@ -243,7 +301,7 @@ class Taxi(BatchEnv):
         at_passenger = np.all(taxi == passenger, axis=1)
         at_depot = _DEPOT_AT[taxi[:, 0], taxi[:, 1]]
         pick = interact & ~riding & at_passenger
-        drop = interact & riding & (at_depot >= 0)
+        drop = interact & riding & ((at_depot >= 0) | (self.dropoff == "anywhere"))
         new_riding = (riding | pick) & ~drop
         new_passenger = np.where(new_riding[:, None], new_taxi, passenger)
         new_passenger = np.where(drop[:, None], taxi, new_passenger)
