@@ -5,10 +5,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cat requirements.txt pyproject.toml | cksum | cut -d' ' -f1)
 
 export ACTBOOK_MODE ?= quick
-export ACTLIB_ASSETS ?= $(abspath ../shared/data)
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: install book test unit chapters notebooks lab bench profile clean
+.PHONY: install assets book test unit chapters notebooks lab bench profile clean
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,12 +17,17 @@ $(STAMP): requirements.txt pyproject.toml
 
 install: $(STAMP)
 
+## Check that every registered asset (data/assets/, vendored) resolves offline.
+assets: install
+	$(BIN)/python tools/check_assets.py
+
 ## Build the book (quick mode) into _build/html, offline, warnings as errors.
 book: install
 	bash tools/book/build.sh
 
 ## Run every unit test and execute every chapter (nbmake), then print chapter times.
 test: install notebooks
+	$(BIN)/python tools/check_assets.py
 	status=0; $(BIN)/python -m pytest tests build/notebooks --nbmake --nbmake-timeout=900 --overwrite \
 	  --junitxml=build/test-results.xml || status=$$?; \
 	$(BIN)/python tools/chapter_times.py build/test-results.xml; exit $$status

@@ -1,16 +1,21 @@
-"""Registry of external files the book uses but never commits, and a verified resolver.
+"""Registry of third-party input files, and a verified resolver.
 
-Each :class:`Asset` records where a file comes from (its public source), its sha256 and its size.
-:func:`resolve` looks for the file, in order, under
+Each :class:`Asset` records where a file comes from (its public source and licence), its sha256
+and its size. The small files the book needs (the Pinball layouts, the converted Antmaze TD3
+actor) are vendored in the repository under ``data/assets/<subdir>/`` with their upstream licence
+texts (``data/assets/LICENSES/``; provenance in ``data/README.md``), so a fresh clone needs nothing
+beside it. :func:`resolve` looks for a file, in order, under
 
-1. ``$ACTLIB_ASSETS`` (CI sets it to ``../shared/data``), as ``<root>/<subdir>/<filename>`` or
+1. the repository's ``data/assets/`` (:data:`VENDORED`);
+2. ``$ACTLIB_ASSETS`` (optional, for files kept elsewhere), as ``<root>/<subdir>/<filename>`` or
    ``<root>/<filename>``;
-2. the user cache ``$ACTLIB_CACHE/assets`` (default ``~/.cache/actlib/assets``);
-3. a download from the asset's ``url`` into the cache, when the asset has one and the network is
+3. the user cache ``$ACTLIB_CACHE/assets`` (default ``~/.cache/actlib/assets``);
+4. a download from the asset's ``url`` into the cache, when the asset has one and the network is
    reachable (the only code path in ``actlib`` that touches the network).
 
 Whatever the origin, a file is used only if its size and sha256 match the registry; a mismatch
-is an error that names the file, never a silent fallback.
+is an error that names the file, never a silent fallback. :func:`missing` (``tools/check_assets.py``)
+checks that every registered asset resolves offline; the book build and ``make test`` run it first.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from pathlib import Path
 from actlib._io import atomic_write_bytes, cache_root, sha256_bytes, sha256_file
 
 ENV_ASSETS = "ACTLIB_ASSETS"
+#: The vendored copies, committed with the repository (listed in ``data/manifest.json``).
+VENDORED = Path(__file__).resolve().parents[1] / "data" / "assets"
 
 _ABS_MDP = "https://raw.githubusercontent.com/rafarodsa/abs-mdp/959622e10369086d5086b146056bd82f64db87f7"
 _RLPY = "https://raw.githubusercontent.com/rlpy/rlpy/master/rlpy/Domains/PinballConfigs"
@@ -67,19 +74,10 @@ REGISTRY: dict[str, Asset] = {
             305_670,
             "TD3 low-level ant policy for antmaze-medium (rafarodsa/abs-mdp, MIT licence, commit "
             "959622e1, experiments/antmaze/antmaze-medium-play-v2/policy/td3_actor), converted to "
-            "float32 numpy arrays l1..l3 weight/bias in PyTorch (out, in) layout. No public URL "
-            "serves the converted file: copy it from the project's shared data folder.",
+            "float32 numpy arrays l1..l3 weight/bias in PyTorch (out, in) layout. Vendored in "
+            "data/assets/antmaze/ (conversion described in data/README.md); no public URL serves "
+            "the converted file.",
             None,
-        ),
-        Asset(
-            "antmaze_td3_actor_pt",
-            "td3_actor_antmaze_medium_play_v2.pt",
-            "antmaze",
-            "b0c6a33d99e8450631c23dd300d049a99f70c7c349476572df887d7e33f52036",
-            306_519,
-            "Original PyTorch state dict of the TD3 ant policy (rafarodsa/abs-mdp, MIT). Kept for "
-            "provenance only: actlib never unpickles it.",
-            f"{_ABS_MDP}/experiments/antmaze/antmaze-medium-play-v2/policy/td3_actor",
         ),
         _pinball("pinball_simple_single", "pinball_simple_single.cfg",
                  "b6682c8d5581bea644acedf88fe3ec9589e5d5c0c11ac1de8729a18de2782a62", 610,
@@ -124,7 +122,9 @@ def cache_dir() -> Path:
 
 
 def _candidates(asset: Asset) -> list[Path]:
-    roots = [Path(os.environ[ENV_ASSETS])] if os.environ.get(ENV_ASSETS) else []
+    roots = [VENDORED]
+    if os.environ.get(ENV_ASSETS):
+        roots.append(Path(os.environ[ENV_ASSETS]))
     roots.append(cache_dir())
     return [p for root in roots for p in (root / asset.subdir / asset.filename, root / asset.filename)]
 
@@ -166,8 +166,9 @@ def _download(asset: Asset, timeout: float) -> Path:
 
 def _how_to_get(asset: Asset) -> str:
     return (
-        f"Place {asset.filename} (sha256 {asset.sha256}) in ${ENV_ASSETS}/{asset.subdir}/ or in "
-        f"{cache_dir() / asset.subdir}/. Source: {asset.source}"
+        f"It is vendored as {VENDORED / asset.subdir / asset.filename}: restore it with "
+        f"`git checkout -- data/assets`, or place {asset.filename} (sha256 {asset.sha256}) in "
+        f"${ENV_ASSETS}/{asset.subdir}/ or in {cache_dir() / asset.subdir}/. Source: {asset.source}"
     )
 
 
@@ -201,3 +202,26 @@ def available(name: str) -> bool:
     except (FileNotFoundError, AssetChecksumError):
         return False
     return True
+
+
+def missing() -> dict[str, str]:
+    """Every registered asset that does not resolve offline, mapped to the reason (empty: all good)."""
+    problems = {}
+    for name in REGISTRY:
+        try:
+            resolve(name, download=False)
+        except (FileNotFoundError, AssetChecksumError) as error:
+            problems[name] = str(error)
+    return problems
+
+
+def main() -> int:
+    """Check every registered asset offline (``tools/check_assets.py``); 1 naming each missing one."""
+    problems = missing()
+    for name, reason in problems.items():
+        print(f"asset {name!r}: {reason}")
+    if problems:
+        print(f"{len(problems)} of {len(REGISTRY)} assets are missing or corrupt: nothing was built")
+        return 1
+    print(f"all {len(REGISTRY)} assets resolve offline")
+    return 0

@@ -1,6 +1,6 @@
 """Datasets of transitions: a validated container, splits, batching, random MLP mixing, a cache.
 
-Array conventions (DESIGN.md): the leading axis is the sample axis ``N``; observations
+Array conventions (docs/ARCHITECTURE.md): the leading axis is the sample axis ``N``; observations
 ``obs: [N, ...]`` (float32 or uint8 pixels), actions ``int32 [N]`` (discrete, ``a0 = 0`` is the
 no-op) or ``float32 [N, d_a]`` (continuous), ground-truth factors ``state: [N, K_s]``.
 """

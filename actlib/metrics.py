@@ -16,7 +16,7 @@ Contents, by thesis section:
   mean/max off-diagonal (Tables 3.2, 4.2).
 * :func:`modularity`, :func:`compactness` -- Table 3.1 (Ridgeway & Mozer 2018; DCI completeness,
   Eastwood & Williams 2018).
-* :func:`axis_leak` -- a regressor-free check on transitions (see DESIGN.md "Metrics notes").
+* :func:`axis_leak` -- a regressor-free check on transitions (see docs/ARCHITECTURE.md "Metrics notes").
 * :func:`mi_matrix` -- k-NN mutual information matrix of §5.4.1 (Figure 5.2).
 * :func:`iqm_iqr`, :func:`mean_ci95`, :func:`nmse` -- the aggregate statistics reported in the
   tables (IQM/IQR of Table 4.1, mean ± 95% CI of Tables 3.1-3.3, NMSE of Figure 3.5b).
@@ -557,7 +557,7 @@ def r2_matrix(
         The number depends on the regressor's capacity, so always report the regressor with it.
         On a *discrete* grid every state is a distinct point of a slightly rotated latent, so a
         flexible enough 1-D regressor can "predict" the other factor from the tiny offsets
-        between states (DESIGN.md, "Metrics notes").  Measured on a 6x6 grid, N=2000, seeds 0-2
+        between states (docs/ARCHITECTURE.md, "Metrics notes").  Measured on a 6x6 grid, N=2000, seeds 0-2
         (``tests/test_metrics.py::test_rotated_grid_leakage``), max off-diagonal R²:
 
         ==========  =========  ===========  =========
@@ -914,7 +914,7 @@ def axis_leak(z, z_next, s, s_next, *, atol: float = 1e-8) -> np.ndarray:
     the share of latent ``i``'s movement caused by factor ``j`` (scale free).  For a latent space
     rotated by angle :math:`\phi` from a grid, :math:`L = |\cos\phi| / (|\cos\phi| + |\sin\phi|)`
     on the matched entries: a 0.05-rad rotation leaks 4.8%, no matter how a regressor would read
-    the discrete grid (DESIGN.md "Metrics notes").  A latent that never moves gets a zero row.
+    the discrete grid (docs/ARCHITECTURE.md "Metrics notes").  A latent that never moves gets a zero row.
     A factor that never changes alone cannot be assessed: its column is NaN (with a
     ``RuntimeWarning``; replace it, e.g. ``np.nan_to_num``, before :func:`hungarian_align`).
 

@@ -12,21 +12,15 @@ from actlib.envs.options import OptionTransitions
 pytest.importorskip("mujoco", reason="MuJoCo is needed for the Antmaze environment")
 pytest.importorskip("ogbench", reason="OGBench is needed for the Antmaze environment")
 
-needs_actor = pytest.mark.skipif(not assets.available("antmaze_td3_actor"),
-                                 reason="asset antmaze_td3_actor is not available (see actlib.assets)")
-
-
 @pytest.fixture(scope="module")
 def ant():
-    if not assets.available("antmaze_td3_actor"):
-        pytest.skip("asset antmaze_td3_actor is not available (see actlib.assets)")
+    assets.resolve("antmaze_td3_actor", download=False)  # vendored: a missing copy fails, never skips
     try:
         return am.Antmaze()
     except Exception as error:  # pragma: no cover - depends on the machine's MuJoCo build
         pytest.skip(f"OGBench antmaze-medium-v0 could not be built here: {error!r}")
 
 
-@needs_actor
 def test_actor_forward_matches_plain_loops():
     actor = am.load_td3_actor()
     rng = np.random.default_rng(0)
@@ -45,6 +39,7 @@ def test_actor_forward_matches_plain_loops():
 
 
 def test_missing_actor_says_how_to_get_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(assets, "VENDORED", tmp_path / "no-vendored-copies")
     monkeypatch.setenv("ACTLIB_ASSETS", str(tmp_path))
     monkeypatch.setenv("ACTLIB_CACHE", str(tmp_path / "cache"))
 
@@ -52,7 +47,7 @@ def test_missing_actor_says_how_to_get_it(tmp_path, monkeypatch):
         raise urllib.error.URLError("offline")
 
     monkeypatch.setattr("urllib.request.urlopen", offline)
-    with pytest.raises(FileNotFoundError, match="td3_actor_antmaze_medium.npz.*shared data folder"):
+    with pytest.raises(FileNotFoundError, match="git checkout -- data/assets.*td3_actor_antmaze_medium.npz"):
         am.load_td3_actor()
     bad = tmp_path / "bad.npz"
     np.savez(bad, l1_weight=np.zeros((3, 3), np.float32))

@@ -1,4 +1,4 @@
-"""The teaching versions shown inline in Chapter 2 agree with the library (DESIGN.md rule).
+"""The teaching versions shown inline in Chapter 2 agree with the library (docs/ARCHITECTURE.md rule).
 
 The functions are read from the chapter source itself (not copied), so a change to the chapter's
 code is tested as written: each is located by name among the code cells and compiled on its own.

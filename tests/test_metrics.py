@@ -174,7 +174,7 @@ def test_knn_regressor_runs_and_agrees_on_a_clean_case():
 
 
 def test_rotated_grid_leakage():
-    """DESIGN.md "Metrics notes": on a slightly rotated *discrete* grid a flexible regressor
+    """docs/ARCHITECTURE.md "Metrics notes": on a slightly rotated *discrete* grid a flexible regressor
     separates every state along one latent and "predicts" the other factor.
 
     Observed with N=2000 on a 6x6 grid rotated by 0.05 rad (the latent mixes 5% of the other

@@ -1,5 +1,6 @@
 """Tests of actlib.envs.pinball: K&B physics (closed forms and a scalar reference), geometry, options, collector."""
 
+import functools
 import urllib.error
 import warnings
 
@@ -11,9 +12,11 @@ from gymnasium.utils.env_checker import check_env
 from actlib.envs import pinball as pb
 from actlib.envs.options import OptionTransitions
 
-EMPTY = pb.load_layout("rlpy_pinball_empty")
-HARD = pb.load_layout("pinball_hard_single")
-SIMPLE = pb.load_layout("pinball_simple_single")
+
+@functools.cache
+def _layout(name: str) -> pb.PinballLayout:
+    """Layouts load inside the tests that use them, so a missing file fails those tests only."""
+    return pb.load_layout(name)
 
 
 # -- a scalar transcription of the published step (rlpy / abs-mdp PinballModel.take_action) ------
@@ -77,14 +80,14 @@ def test_kb_angle_formula_is_mirror_reflection():
 
 def test_physics_matches_scalar_reference_with_many_collisions():
     rng = np.random.default_rng(1)
-    env = pb.Pinball(HARD)
+    env = pb.Pinball(_layout("pinball_hard_single"))
     states = env.sample_free_states(rng, 40, require_option=False)
     states[:, 2:] = rng.uniform(-2, 2, (40, 2))
     actions = rng.uniform(-1.5, 1.5, (40, 2))
     bounced = np.zeros(40, bool)
     for _ in range(4):  # fast balls among many obstacles: several bounce
-        ours, _ = pb.physics_step(HARD, states, actions)
-        ref = np.stack([_kb_step(HARD, s, a) for s, a in zip(states, actions, strict=True)])
+        ours, _ = pb.physics_step(_layout("pinball_hard_single"), states, actions)
+        ref = np.stack([_kb_step(_layout("pinball_hard_single"), s, a) for s, a in zip(states, actions, strict=True)])
         np.testing.assert_allclose(ours, ref, atol=1e-10)
         free_flight = 0.995 * np.clip(states[:, 2:] + np.clip(actions, -1, 1) / 5, -2, 2)
         bounced |= ~np.isclose(ours[:, 2:], free_flight).all(axis=1)
@@ -93,24 +96,24 @@ def test_physics_matches_scalar_reference_with_many_collisions():
 
 
 def test_free_flight_is_drag_closed_form():
-    r = EMPTY.ball_radius
+    r = _layout("rlpy_pinball_empty").ball_radius
     s = np.array([[0.5, 0.5, 0.3, -0.2]])
-    out, _ = pb.physics_step(EMPTY, s, np.array([[0.5, 1.0]]))
+    out, _ = pb.physics_step(_layout("rlpy_pinball_empty"), s, np.array([[0.5, 1.0]]))
     v1 = np.array([0.3 + 0.1, -0.2 + 0.2])
     np.testing.assert_allclose(out[0], [0.5 + v1[0] * r, 0.5 + v1[1] * r, *(0.995 * v1)], atol=1e-14)
     state = s.copy()
     for _ in range(10):
-        state, _ = pb.physics_step(EMPTY, state, np.zeros((1, 2)))
+        state, _ = pb.physics_step(_layout("rlpy_pinball_empty"), state, np.zeros((1, 2)))
     geometric = (1 - 0.995**10) / (1 - 0.995)
     np.testing.assert_allclose(state[0], [0.5 + 0.3 * r * geometric, 0.5 - 0.2 * r * geometric,
                                           0.3 * 0.995**10, -0.2 * 0.995**10], atol=1e-12)
 
 
 def test_reflection_off_axis_aligned_wall_closed_form():
-    r = EMPTY.ball_radius  # the left wall's inner edge is x = 0.01
+    r = _layout("rlpy_pinball_empty").ball_radius  # the left wall's inner edge is x = 0.01
     x0, vx, vy = 0.01 + r + 0.0035, -1.0, 0.3  # no floating-point tie at the contact
     k = next(k for k in range(1, 21) if x0 + k * vx * r / 20 - r <= 0.01)  # sub-step of the bounce
-    out, _ = pb.physics_step(EMPTY, np.array([[x0, 0.5, vx, vy]]), np.zeros((1, 2)))
+    out, _ = pb.physics_step(_layout("rlpy_pinball_empty"), np.array([[x0, 0.5, vx, vy]]), np.zeros((1, 2)))
     x_expected = x0 + k * vx * r / 20 - (20 - k) * vx * r / 20
     np.testing.assert_allclose(out[0], [x_expected, 0.5 + vy * r, -vx * 0.995, vy * 0.995], atol=1e-14)
 
@@ -125,9 +128,9 @@ def test_corner_negates_velocity():
 
 
 def test_speed_is_clipped_at_two():
-    out, _ = pb.physics_step(EMPTY, np.array([[0.5, 0.5, 1.95, -1.95]]), np.array([[1.0, -1.0]]))
+    out, _ = pb.physics_step(_layout("rlpy_pinball_empty"), np.array([[0.5, 0.5, 1.95, -1.95]]), np.array([[1.0, -1.0]]))
     np.testing.assert_allclose(out[0, 2:], [2 * 0.995, -2 * 0.995])
-    out, _ = pb.physics_step(EMPTY, np.array([[0.5, 0.5, 0.0, 0.0]]), np.array([[7.0, -7.0]]))  # action clipped to ±1
+    out, _ = pb.physics_step(_layout("rlpy_pinball_empty"), np.array([[0.5, 0.5, 0.0, 0.0]]), np.array([[7.0, -7.0]]))  # action clipped to ±1
     np.testing.assert_allclose(out[0, 2:], [0.2 * 0.995, -0.2 * 0.995])
 
 
@@ -146,12 +149,12 @@ def test_segment_distance_matches_brute_force():
     rng = np.random.default_rng(2)
     p0 = rng.uniform(0, 1, (60, 2))
     p1 = p0 + rng.uniform(-0.1, 0.1, (60, 2))
-    exact = pb.segment_polygon_distance(p0, p1, HARD)
+    exact = pb.segment_polygon_distance(p0, p1, _layout("pinball_hard_single"))
     t = np.linspace(0, 1, 801)
     for i in range(60):
         pts = p0[i] + t[:, None] * (p1[i] - p0[i])
-        _, d2 = pb._point_edge_closest(pts, HARD)
-        brute = np.where(pb.point_in_obstacle(pts, HARD), 0.0, np.sqrt(d2.min(axis=1))).min()
+        _, d2 = pb._point_edge_closest(pts, _layout("pinball_hard_single"))
+        brute = np.where(pb.point_in_obstacle(pts, _layout("pinball_hard_single")), 0.0, np.sqrt(d2.min(axis=1))).min()
         spacing = np.linalg.norm(p1[i] - p0[i]) / 800
         assert exact[i] <= brute + 1e-12
         assert brute - exact[i] <= spacing + 1e-12
@@ -160,11 +163,11 @@ def test_segment_distance_matches_brute_force():
 
 def test_capsule_free_matches_sampled_capsule_points():
     rng = np.random.default_rng(3)
-    r = HARD.ball_radius
-    p0 = pb.Pinball(HARD).sample_free_states(rng, 80, require_option=False)[:, :2]
+    r = _layout("pinball_hard_single").ball_radius
+    p0 = pb.Pinball(_layout("pinball_hard_single")).sample_free_states(rng, 80, require_option=False)[:, :2]
     p1 = p0 + pb.OPTION_DIRECTIONS[rng.integers(0, 4, 80)] / 15
-    free = pb.capsule_free(p0, p1, HARD)
-    dist = pb.segment_polygon_distance(p0, p1, HARD)
+    free = pb.capsule_free(p0, p1, _layout("pinball_hard_single"))
+    dist = pb.segment_polygon_distance(p0, p1, _layout("pinball_hard_single"))
     t = np.linspace(0, 1, 61)
     ang = np.linspace(0, 2 * np.pi, 49)[:-1]
     rad = np.linspace(0, r, 5)
@@ -172,7 +175,7 @@ def test_capsule_free_matches_sampled_capsule_points():
     checked = 0
     for i in np.flatnonzero(np.abs(dist - r) > 0.25 * r):
         pts = (p0[i] + t[:, None] * (p1[i] - p0[i]))[:, None, :] + offsets[None]
-        sampled_hit = pb.point_in_obstacle(pts.reshape(-1, 2), HARD).any()
+        sampled_hit = pb.point_in_obstacle(pts.reshape(-1, 2), _layout("pinball_hard_single")).any()
         assert free[i] == (not sampled_hit), (p0[i], p1[i], dist[i])
         checked += 1
     assert checked > 50 and 0.2 < free.mean() < 0.95
@@ -181,26 +184,26 @@ def test_capsule_free_matches_sampled_capsule_points():
 def test_initiation_near_a_wall():
     cfg = pb.PinballOptionConfig()
     s = np.array([[0.05, 0.5, 0.0, 0.0], [0.5, 0.97, 0.0, 0.0]])
-    init = pb.initiation(EMPTY, s, cfg)
+    init = pb.initiation(_layout("rlpy_pinball_empty"), s, cfg)
     np.testing.assert_array_equal(init, [[True, False, True, True], [True, True, False, True]])  # +x -x +y -y
 
 
 def test_option_reaches_target_and_time_limit():
     cfg = pb.PinballOptionConfig()
     s = np.tile([0.5, 0.5, 0.0, 0.0], (4, 1))
-    out = pb.run_options(EMPTY, s, np.arange(4), cfg, gamma=0.9)
+    out = pb.run_options(_layout("rlpy_pinball_empty"), s, np.arange(4), cfg, gamma=0.9)
     targets = pb.option_targets(s, np.arange(4), cfg)
     assert out["success"].all() and (out["duration"] < cfg.max_steps).all()
     assert np.all(np.hypot(*(out["next_state"][:, :2] - targets).T) <= cfg.tol)
     assert np.all(out["reward"] < 0)
     slow = pb.PinballOptionConfig(velocity_tolerance=0.05, max_steps=300)
-    out = pb.run_options(EMPTY, s, np.arange(4), slow)
+    out = pb.run_options(_layout("rlpy_pinball_empty"), s, np.arange(4), slow)
     assert out["success"].all() and np.all(np.hypot(*out["next_state"][:, 2:].T) <= 0.05)
     short = pb.PinballOptionConfig(max_steps=3)
-    out = pb.run_options(EMPTY, s, np.arange(4), short)
+    out = pb.run_options(_layout("rlpy_pinball_empty"), s, np.arange(4), short)
     assert not out["success"].any() and (out["duration"] == 3).all()
     with pytest.raises(ValueError, match="options must lie"):
-        pb.run_options(EMPTY, s, np.array([0, 1, 2, 4]), cfg)
+        pb.run_options(_layout("rlpy_pinball_empty"), s, np.array([0, 1, 2, 4]), cfg)
 
 
 def test_execute_option_in_env_and_reward_is_discounted_sum():
@@ -241,7 +244,7 @@ def test_check_env_and_render():
 
 def test_observation_shows_the_ball_where_it_is():
     s = np.array([[0.26, 0.74, 0.0, 0.0]])
-    img = pb.render_observations(None, EMPTY, s, size=32, noise_std=0.0)[0]
+    img = pb.render_observations(None, _layout("rlpy_pinball_empty"), s, size=32, noise_std=0.0)[0]
     row, col = np.unravel_index(np.argmax(img), img.shape)
     assert (row, col) == (int(0.74 * 32), int(0.26 * 32)) and img.max() == 1.0
 
@@ -259,6 +262,7 @@ def test_layout_errors(tmp_path, monkeypatch):
         pb.load_layout(bad)
     with pytest.raises(KeyError, match="unknown Pinball layout"):
         pb.load_layout("no_such_layout")
+    monkeypatch.setattr("actlib.assets.VENDORED", tmp_path / "no-vendored-copies")
     monkeypatch.setenv("ACTLIB_ASSETS", str(tmp_path))
     monkeypatch.setenv("ACTLIB_CACHE", str(tmp_path / "cache"))
 

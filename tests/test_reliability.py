@@ -305,8 +305,7 @@ def test_quick_library_pipeline_runs_with_sockets_blocked(monkeypatch):
     assert R.shape == (2, 2) and np.all(np.isfinite(R))
     names = [p.stem for p in (ROOT / "data" / "results").glob("*.json")]
     assert actlib.results.load_result(sorted(names)[0])["values"]
-    if actlib.assets.available("pinball_simple_single"):
-        assert actlib.assets.resolve("pinball_simple_single", download=False).is_file()
+    assert actlib.assets.resolve("pinball_simple_single", download=False).is_file()
     assert attempts == []
 
 

@@ -22,6 +22,7 @@ argument, so a check that came after the expensive work would hang instead of pa
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -573,7 +574,13 @@ def test_latent_task_envs_refuse_bad_actions(task_envs, data):
 # Pinball
 # --------------------------------------------------------------------------------------------
 
-_LAYOUT = pb.load_layout("pinball_simple_single")
+
+@functools.cache
+def _layout() -> pb.PinballLayout:
+    """The layout of these tests, loaded inside them: a missing file fails these tests only."""
+    return pb.load_layout("pinball_simple_single")
+
+
 _STATES = np.array([[0.2, 0.2, 0.0, 0.0], [0.5, 0.5, 0.1, 0.0], [0.8, 0.3, 0.0, -0.2]])
 
 
@@ -585,28 +592,28 @@ def test_pinball_physics_geometry_and_rendering_refuse_spoiled_states(data):
     config = pb.PinballOptionConfig(max_steps=3)
     if which == "physics_state":
         bad, _ = _spoil(data, _STATES, ("nan", "inf", "short", "rank", "complex", "text"))
-        _refused(lambda: pb.physics_step(_LAYOUT, bad, np.zeros((3, 2))), "state", "action")
+        _refused(lambda: pb.physics_step(_layout(), bad, np.zeros((3, 2))), "state", "action")
     elif which == "physics_action":
         bad, _ = _spoil(data, np.zeros((3, 2)), ("nan", "inf", "short", "rank", "complex", "text"))
-        _refused(lambda: pb.physics_step(_LAYOUT, _STATES, bad), "action")
+        _refused(lambda: pb.physics_step(_layout(), _STATES, bad), "action")
     elif which == "max_speed":
         bad = data.draw(st.sampled_from([0.0, -2.0, math.nan, math.inf]))
-        _refused(lambda: pb.physics_step(_LAYOUT, _STATES, np.zeros((3, 2)), max_speed=bad), "max_speed")
+        _refused(lambda: pb.physics_step(_layout(), _STATES, np.zeros((3, 2)), max_speed=bad), "max_speed")
     elif which == "goal":
         bad = data.draw(st.sampled_from([(0.5, 0.5), (0.5, 0.5, 0.0), (math.nan, 0.5, 0.1), (0.5, 0.5, -0.1)]))
-        _refused(lambda: pb.physics_step(_LAYOUT, _STATES, np.zeros((3, 2)), goal=bad), "goal")
+        _refused(lambda: pb.physics_step(_layout(), _STATES, np.zeros((3, 2)), goal=bad), "goal")
     elif which in ("initiation", "free_positions", "render"):
         good = _STATES[:, :2] if which == "free_positions" else _STATES  # positions (x, y) or states
         bad, kind = _spoil(data, good, ("nan", "inf", "rank", "complex", "text"))
         if kind == "rank":
             bad = good[:, :1]  # a position needs (x, y)
-        call = {"initiation": lambda: pb.initiation(_LAYOUT, bad, config),
-                "free_positions": lambda: pb.free_positions(bad, _LAYOUT),
-                "render": lambda: pb.render_observations(None, _LAYOUT, bad, noise_std=0.0)}[which]
+        call = {"initiation": lambda: pb.initiation(_layout(), bad, config),
+                "free_positions": lambda: pb.free_positions(bad, _layout()),
+                "render": lambda: pb.render_observations(None, _layout(), bad, noise_std=0.0)}[which]
         _refused(call, "states", "p")
     elif which == "capsule":
         bad, _ = _spoil(data, _STATES[:, :2], ("nan", "inf", "short", "rank", "complex"))
-        _refused(lambda: pb.capsule_free(_STATES[:, :2], bad, _LAYOUT), "p1")
+        _refused(lambda: pb.capsule_free(_STATES[:, :2], bad, _layout()), "p1")
     elif which == "targets":
         value, _ = _bad_index(data, 4)
         options = np.array([0, 1, 2], object if isinstance(value, str) else np.asarray(value).dtype)
@@ -616,7 +623,7 @@ def test_pinball_physics_geometry_and_rendering_refuse_spoiled_states(data):
     else:
         name = data.draw(st.sampled_from(["gamma", "thrust_cost", "goal_reward"]))
         bad = {"gamma": data.draw(st.sampled_from([0.0, 1.5, math.nan]))}.get(name, math.nan)
-        _refused(lambda: pb.run_options(_LAYOUT, _STATES, np.array([0, 1, 2]), config, **{name: bad}), name)
+        _refused(lambda: pb.run_options(_layout(), _STATES, np.array([0, 1, 2]), config, **{name: bad}), name)
 
 
 _PINBALL_NUMBERS = ("max_speed", "thrust_cost", "step_cost", "goal_reward", "gamma", "noise_std", "ball_min_px")
@@ -705,8 +712,7 @@ def test_pinball_option_config_layouts_and_collector_refuse_bad_settings(data):
 def antmaze():
     pytest.importorskip("mujoco", reason="MuJoCo is needed for the Antmaze environment")
     pytest.importorskip("ogbench", reason="OGBench is needed for the Antmaze environment")
-    if not assets.available("antmaze_td3_actor"):
-        pytest.skip("asset antmaze_td3_actor is not available (see actlib.assets)")
+    assets.resolve("antmaze_td3_actor", download=False)  # vendored: a missing copy fails, never skips
     from actlib.envs import antmaze as am
 
     try:

@@ -16,7 +16,7 @@ Batch API (all arrays carry a leading axis ``n``; ``st`` is a dict of numpy arra
 * ``batch_observe(rng, st) -> uint8 [n, H, W, C]``: observations (pixel noise drawn from ``rng``).
 * ``picture(st) -> uint8 [h, w, 3]``: a larger, noise-free RGB picture of state 0 (``render()``).
 
-Conventions shared by all environments (DESIGN.md): actions are ``Discrete(|A|)`` with ``a0 = 0``
+Conventions shared by all environments (docs/ARCHITECTURE.md): actions are ``Discrete(|A|)`` with ``a0 = 0``
 the no-op; observations are ``uint8`` images in channels-last ``[H, W, C]`` layout
 (``Box(0, 255)``); ``info["state"]`` holds the ``float32 [K]`` ground-truth factors on ``reset`` and
 on every ``step``.

@@ -37,7 +37,7 @@ n itself, the others drawn from the batch, :func:`actlib.methods.acf.candidate_i
 Both InfoNCE losses need the ``N x M`` summaries of ``(z^n, a^c)``; they share them, and the
 pairwise energy stays separable as in Chapter 3: the context features are computed once per
 ``(n, c)`` pair, the next-state features once per segment, and the two are combined with one
-``tanh`` layer (DESIGN.md, performance notes).
+``tanh`` layer (docs/ARCHITECTURE.md, performance notes).
 
 Gaussian noise of std ``noise_std`` is added to ``z`` and ``z'`` during training (Algorithm 1,
 line 3).

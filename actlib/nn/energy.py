@@ -9,7 +9,7 @@ where the context network ``g^k`` and the next-state network ``h^k`` are small M
 outputs. Because the hidden layer is linear in its inputs before the nonlinearity, this is exactly
 an MLP on the concatenated inputs whose first block is split in two; the split lets the losses
 compute ``g`` once per (sample, action) and ``h`` once per sample, and combine them cheaply for
-the ``N x N`` in-batch pairs that InfoNCE needs (DESIGN.md, performance notes). All K networks
+the ``N x N`` in-batch pairs that InfoNCE needs (docs/ARCHITECTURE.md, performance notes). All K networks
 are evaluated at once from stacked parameters ``[K, ...]``: separate weights, one einsum.
 """
 

@@ -10,6 +10,7 @@
 #       notebook must be newer than its chapter source, or the build stops.
 #
 # Steps (any failure exits non-zero):
+#   0. tools/check_assets.py    every registered asset resolves offline (data/assets/)
 #   1. tools/book/fetch_js.sh   pinned require.js + @jupyter-widgets/html-manager from npm into
 #                               book/_widgets/ (skipped when already there at the pinned versions)
 #   2. jupyter-book build . --all -W --keep-going   executes every chapter (ACTBOOK_MODE, quick default)
@@ -31,6 +32,9 @@ if [[ -d _static ]]; then
   echo "build: a root _static/ folder exists; put static files in book/_static/ instead" >&2
   exit 1
 fi
+
+# Every vendored asset must resolve before the first chapter runs (seconds, not minutes in).
+"$PY" tools/check_assets.py
 
 bash tools/book/fetch_js.sh
 
