@@ -8,7 +8,7 @@ Public API (stable names used by the chapters and tests):
 * training: :func:`fit`, :class:`FitResult`, :class:`TrainingDivergedError`
 * metrics: :func:`r2_matrix`, :func:`hungarian_align`, :func:`baseline_r2`,
   :func:`corrected_r2`, :func:`factorization_scores`, :func:`modularity`, :func:`compactness`,
-  :func:`axis_leak`, :func:`mi_matrix`, :func:`iqm_iqr`, :func:`mean_ci95`, :func:`nmse`
+  :func:`axis_leak`, :func:`mi_matrix`, :func:`iqm_iqr`, :func:`mean_ci95`, :func:`seed_spread`, :func:`nmse`
 * submodules: :mod:`actlib.assets` (external files), :mod:`actlib.results` (cached full runs),
   :mod:`actlib.planning` (tabular dynamic programming), :mod:`actlib.envs`, :mod:`actlib.nn`,
   :mod:`actlib.methods`, :mod:`actlib.viz` (imported on demand: they pull in matplotlib,
@@ -39,6 +39,7 @@ from actlib.metrics import (
     modularity,
     nmse,
     r2_matrix,
+    seed_spread,
 )
 from actlib.train import FitResult, TrainingDivergedError, fit
 
@@ -70,6 +71,7 @@ __all__ = [
     "hungarian_align",
     "iqm_iqr",
     "mean_ci95",
+    "seed_spread",
     "mi_matrix",
     "modularity",
     "nmse",

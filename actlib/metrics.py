@@ -18,7 +18,7 @@ Contents, by thesis section:
   Eastwood & Williams 2018).
 * :func:`axis_leak` -- a regressor-free check on transitions (see docs/ARCHITECTURE.md "Metrics notes").
 * :func:`mi_matrix` -- k-NN mutual information matrix of §5.4.1 (Figure 5.2).
-* :func:`iqm_iqr`, :func:`mean_ci95`, :func:`nmse` -- the aggregate statistics reported in the
+* :func:`iqm_iqr`, :func:`mean_ci95`, :func:`seed_spread`, :func:`nmse` -- the aggregate statistics reported in the
   tables (IQM/IQR of Table 4.1, mean ± 95% CI of Tables 3.1-3.3, NMSE of Figure 3.5b).
 
 Every function validates its inputs before doing any expensive work and raises ``ValueError``
@@ -52,6 +52,7 @@ __all__ = [
     "mi_matrix",
     "iqm_iqr",
     "mean_ci95",
+    "seed_spread",
     "nmse",
 ]
 
@@ -1046,6 +1047,29 @@ def mean_ci95(x) -> tuple[float, float]:
         return float(a[0]), float("nan")
     half = t.ppf(0.975, a.size - 1) * a.std(ddof=1) / np.sqrt(a.size)
     return float(a.mean()), float(half)
+
+
+def seed_spread(x) -> tuple[float, float, str]:
+    """Mean over seeds with the spread that means something at that number of seeds.
+
+    With 3 or more values: the Student-t 95% half-width of :func:`mean_ci95`. With 2, that
+    interval is ``12.7 * std / sqrt(2)`` wide and routinely runs past [0, 1] for an R², which a
+    reader takes for a bug: the sample standard deviation (``ddof=1``) is reported instead, and
+    the label says so. With 1 value the spread is ``nan``.
+
+    Args:
+        x: 1-D finite array, one value per seed.
+
+    Returns:
+        ``(mean, spread, label)``, ``label`` one of ``"95% CI, n = N"``, ``"std, n = 2"``, ``"one seed"``.
+    """
+    a = _vector("x", x)
+    if a.size >= 3:
+        mean, half = mean_ci95(a)
+        return mean, half, f"95% CI, n = {a.size}"
+    if a.size == 2:
+        return float(a.mean()), float(a.std(ddof=1)), "std, n = 2"
+    return float(a[0]), float("nan"), "one seed"
 
 
 def nmse(pred, target, *, per_column: bool = False):

@@ -7,22 +7,21 @@ code is tested as written: each is located by name among the code cells and comp
 from __future__ import annotations
 
 import ast
-import re
 from pathlib import Path
 
+import jupytext
 import numpy as np
 import pytest
 
 from actlib import planning
 
 CHAPTER = Path(__file__).resolve().parents[1] / "chapters" / "ch02_background.md"
-CELL = re.compile(r"^```\{code-cell\}[^\n]*\n(.*?)^```", re.MULTILINE | re.DOTALL)
 
 
 def chapter_function(name: str):
     """Compile the top-level ``def name`` found in the chapter's code cells; return the function."""
-    for body in CELL.findall(CHAPTER.read_text()):
-        source = "\n".join(line for line in body.splitlines() if not line.startswith(":tags:"))
+    cells = [cell.source for cell in jupytext.read(CHAPTER, fmt="md:myst").cells if cell.cell_type == "code"]
+    for source in cells:
         for node in ast.parse(source).body:
             if isinstance(node, ast.FunctionDef) and node.name == name:
                 namespace = {"np": np}

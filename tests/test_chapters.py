@@ -39,3 +39,21 @@ def test_chapter_follows_the_template(path):
     text = path.read_text()
     for section in ("Learning goals", "Exercises", "Where this lives in actlib"):
         assert section.lower() in text.lower(), f"{path.name} has no '{section}' section"
+
+
+_SOLUTION = re.compile(r"^#\s*Solution", re.IGNORECASE)
+
+
+@pytest.mark.parametrize("path", CHAPTERS, ids=lambda p: p.stem)
+def test_solutions_stay_hidden_until_clicked(path):
+    """A solution's printed answer must not sit under its question: solution code cells hide the
+    whole cell (source and output) behind a "Show the solution" toggle, and written solutions are
+    dropdown admonitions."""
+    notebook = jupytext.read(path, fmt="md:myst")
+    for cell in notebook.cells:
+        if cell.cell_type == "code" and _SOLUTION.match(cell.source.lstrip()):
+            assert "hide-cell" in cell.metadata.get("tags", []), f"{path.name}: {cell.source.splitlines()[0]}"
+            assert "solution" in cell.metadata.get("mystnb", {}).get("code_prompt_show", "").lower()
+    text = path.read_text()
+    for match in re.finditer(r"^```\{admonition\} Solution[^\n]*\n((?::[^\n]*\n)*)", text, re.MULTILINE):
+        assert ":class: dropdown" in match.group(1), f"{path.name}: {match.group(0).splitlines()[0]}"

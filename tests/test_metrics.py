@@ -420,3 +420,18 @@ def test_bad_inputs_raise_informative_value_error(call, match):
         warnings.simplefilter("error")  # fail on warnings: validation must come first
         with pytest.raises(ValueError, match=match):
             call()
+
+
+def test_seed_spread_uses_an_interval_only_from_three_seeds():
+    from actlib.metrics import mean_ci95, seed_spread
+
+    five = np.array([0.2, 0.4, 0.3, 0.5, 0.1])
+    assert seed_spread(five) == (*mean_ci95(five), "95% CI, n = 5")
+    mean, spread, label = seed_spread([0.1, 0.7])
+    assert (mean, label) == (pytest.approx(0.4), "std, n = 2")
+    assert spread == pytest.approx(np.std([0.1, 0.7], ddof=1))
+    assert mean_ci95([0.1, 0.7])[1] > 1.0 > spread, "the 2-seed t-interval runs past [0, 1]; the std does not"
+    one = seed_spread([0.3])
+    assert one[0] == 0.3 and np.isnan(one[1]) and one[2] == "one seed"
+    with pytest.raises(ValueError, match="x"):
+        seed_spread([])

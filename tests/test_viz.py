@@ -80,6 +80,21 @@ def test_results_table_has_each_source_in_markdown_and_html():
     assert table.html.count("<tr>") == 4  # header + 3 rows
 
 
+def test_results_table_html_aligns_numbers_names_methods_and_scrolls():
+    rows = [{"method": "nash_at", "diag": (0.9, 0.05), "seed": 3, "note": "acf", "source": "acf"},
+            {"method": "NotAKey", "diag": 0.5, "seed": True, "note": "x", "source": "thesis"}]
+    table = results_table(rows)
+    assert table.html.startswith('<div class="actlib-results-wrap"><table class="actlib-results">')
+    assert table.html.endswith("</table></div>")
+    first, second = table.cells
+    assert first[:2] == ("Nash-ACF (A+T)", "0.900 ± 0.050") and first[3] == "ACF"
+    assert first[-1] == "acf", "the source column is never renamed"
+    assert second[0] == "NotAKey"
+    assert '<td class="num">0.900 ± 0.050</td>' in table.html and '<td class="num">3</td>' in table.html
+    assert "<td>True</td>" in table.html, "a flag is not a number"
+    assert "<td>Nash-ACF (A+T)</td>" in table.html
+
+
 def test_results_table_columns_and_errors():
     table = results_table([{"a": 1, "b": "x|y", "source": "thesis"}], columns=["b"])
     assert table.columns == ("b", "source")

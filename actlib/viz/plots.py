@@ -113,6 +113,26 @@ def format_value(v, float_fmt: str = ".3f") -> str:
     return str(v)
 
 
+#: The thesis's names for the method and variant keys that label table rows (Tables 3.2, 4.1-4.3, 6.1).
+DISPLAY_NAMES: dict[str, str] = {
+    "acf": "ACF", "gcl": "GCL", "markov": "Markov", "dms": "DMS", "vae": "VAE", "nms": "NMS-ACF",
+    "nash": "Nash-ACF", "nash_at": "Nash-ACF (A+T)", "nash_a": "Nash-ACF (A)", "nash_t": "Nash-ACF (T)",
+    "ws_at": "weighted sum (A+T)", "ws_a": "weighted sum (A)", "ws_t": "weighted sum (T)",
+}
+
+
+def _display_name(value: object) -> object:
+    """A method key (e.g. ``"nash_at"``) as the thesis names it; any other value unchanged."""
+    return DISPLAY_NAMES.get(value, value) if isinstance(value, str) else value
+
+
+def _is_number(value: object) -> bool:
+    """Whether a cell holds a number or a ``(mean, half_width)`` pair (right-aligned in HTML)."""
+    if isinstance(value, tuple):
+        return len(value) == 2 and all(isinstance(x, int | float | np.number) for x in value)
+    return isinstance(value, int | float | np.number) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class ResultsTable:
     """A formatted table: ``markdown`` and ``html`` strings.
@@ -146,7 +166,11 @@ def results_table(
     """Table that puts the thesis's numbers beside ours, each row labelled with its source.
 
     Every row must have a ``"source"`` entry saying where its numbers come from, e.g.
-    ``"thesis"``, ``"cached full run"`` or ``"live quick run"``.  Values are formatted with
+    ``"thesis"``, ``"cached full run"`` or ``"live quick run"``. Method keys print as the thesis
+    names them (:data:`DISPLAY_NAMES`: ``"nash_at"`` -> "Nash-ACF (A+T)"). In HTML, numbers are
+    right-aligned (``<td class="num">``) and the table scrolls inside its own box
+    (``div.actlib-results-wrap``, styled by the book's ``actbook.css``), so a wide table never
+    loses a column off the page.  Values are formatted with
     :func:`format_value` (``(mean, half_width)`` tuples become ``mean ± half``).
 
     Args:
@@ -181,7 +205,8 @@ def results_table(
         columns = [str(c) for c in columns]
         if "source" not in columns:
             columns.append("source")
-    cells = tuple(tuple(format_value(r.get(c), float_fmt) for c in columns) for r in rows)
+    cells = tuple(tuple(format_value(_display_name(r.get(c)) if c != "source" else r.get(c), float_fmt)
+                        for c in columns) for r in rows)
 
     def md_escape(text: str) -> str:
         return text.replace("|", "\\|")
@@ -193,13 +218,16 @@ def results_table(
     md.append("|" + "|".join(" --- " for _ in columns) + "|")
     md += ["| " + " | ".join(md_escape(x) for x in row) + " |" for row in cells]
 
-    h = ['<table class="actlib-results">']
+    numeric = [[_is_number(r.get(c)) for c in columns] for r in rows]
+    h = ['<div class="actlib-results-wrap"><table class="actlib-results">']
     if caption:
         h.append(f"<caption>{html.escape(caption)}</caption>")
     h.append(
         "<thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in columns) + "</tr></thead>"
     )
     h.append("<tbody>")
-    h += ["<tr>" + "".join(f"<td>{html.escape(x)}</td>" for x in row) + "</tr>" for row in cells]
-    h.append("</tbody></table>")
+    h += ["<tr>" + "".join(f'<td class="num">{html.escape(x)}</td>' if is_num else f"<td>{html.escape(x)}</td>"
+                           for x, is_num in zip(row, flags, strict=True)) + "</tr>"
+          for row, flags in zip(cells, numeric, strict=True)]
+    h.append("</tbody></table></div>")
     return ResultsTable(tuple(columns), cells, "\n".join(md), "\n".join(h))
