@@ -27,6 +27,7 @@ exclude_patterns:
   - actlib
   - benchmarks
   - data
+  - docs
   - tests
   - tools
   - book/_widgets
@@ -112,7 +113,7 @@ sphinx:
       widgets/embed-amd.js: {}
     nb_merge_streams: true
     bibtex_reference_style: author_year_round   # (Sutton and Barto, 1998), as in the thesis
-    bibtex_default_style: alpha                 # list sorted by author, year; labels like [SB98]
+    bibtex_default_style: plain                 # list sorted by author, numbered labels [1], [2], ...
     html_show_copyright: true
     myst_heading_anchors: 3
     myst_dmath_double_inline: true

@@ -27,4 +27,3 @@ parts:
     chapters:
       - file: book/glossary
       - file: book/bibliography
-      - file: book/chapter_template

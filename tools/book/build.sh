@@ -15,6 +15,7 @@
 #                               book/_widgets/ (skipped when already there at the pinned versions)
 #   2. jupyter-book build . --all -W --keep-going   executes every chapter (ACTBOOK_MODE, quick default)
 #   3. tools/book/check_offline.py _build/html   no page may load a script/style/font from the web
+#      tools/book/check_solutions.py _build/html no exercise solution shows without a click
 #   4. (BOOK_BROWSER_CHECK=1) tools/book/check_browser.sh _build/html
 # Extra arguments are passed to jupyter-book (e.g. --all, -v).
 set -euo pipefail
@@ -71,6 +72,7 @@ fi
   $([[ "${BOOK_BROWSER_CHECK:-0}" == 1 ]] && echo --check)
 
 "$PY" tools/book/check_offline.py _build/html
+"$PY" tools/book/check_solutions.py _build/html
 
 if [[ "${BOOK_BROWSER_CHECK:-0}" == "1" ]]; then
   PYTHON="$PY" bash tools/book/check_browser.sh _build/html
