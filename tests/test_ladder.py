@@ -1,0 +1,135 @@
+"""Chapter 3's diagnosis ladder: the reference protocols, its statistics, its rungs, a tiny run."""
+
+import json
+
+import numpy as np
+import pytest
+
+from actlib.envs import collect, make
+from actlib.envs import _minigrid as mg
+from actlib.envs.taxi import DEPOTS, VISGRID_P_RIDING_GIVEN_ON, VISGRID_P_TAXI_ON_PASSENGER
+from actlib.experiments import ladder
+
+
+def _taxi_state(taxi, passenger, riding, goal):
+    return {"taxi": np.array([taxi]), "passenger": np.array([passenger]), "riding": np.array([riding]),
+            "goal": np.array([goal]), "delivered": np.zeros(1, bool)}
+
+
+def test_visgrid_taxi_starts_ride_a_quarter_of_the_time_and_wait_anywhere():
+    env = make("taxi", starts="visgrid")
+    st = env.batch_reset(np.random.default_rng(0), 20_000)
+    riding = st["riding"]
+    on = np.all(st["taxi"] == st["passenger"], axis=1)
+    # Before re-drawing solved starts P(riding) = 1/4 exactly; a waiting passenger sits on its goal
+    # depot with probability 1/25, so re-drawing raises it to 1/4 / (1 - 3/4 * 1/25).
+    p_riding = VISGRID_P_TAXI_ON_PASSENGER * VISGRID_P_RIDING_GIVEN_ON
+    expected = p_riding / (1 - (1 - p_riding) / 25)
+    assert abs(riding.mean() - expected) < 0.015
+    assert np.all(on[riding])
+    waiting = st["passenger"][~riding]
+    assert len(np.unique(waiting[:, 0] * 5 + waiting[:, 1])) == 25
+    solved = ~riding & np.all(st["passenger"] == DEPOTS[st["goal"]], axis=1)
+    assert not solved.any()
+
+
+def test_default_taxi_is_unchanged_by_the_new_options():
+    default = collect("taxi", 300, seed=3)
+    explicit = collect("taxi", 300, seed=3, starts="depots", dropoff="depot")
+    for name, value in default.to_numpy().items():
+        np.testing.assert_array_equal(value, explicit.to_numpy()[name])
+
+
+def test_dropoff_anywhere_leaves_the_passenger_off_a_depot_and_images_show_it():
+    env = make("taxi", dropoff="anywhere")
+    st, reward, _ = env.batch_step(None, _taxi_state((2, 2), (2, 2), True, 0), np.array([5]))
+    assert not st["riding"][0] and st["passenger"][0].tolist() == [2, 2] and reward[0] == 0
+    depot_only, _, _ = make("taxi").batch_step(None, _taxi_state((2, 2), (2, 2), True, 0), np.array([5]))
+    assert depot_only["riding"][0]
+    moved, _, _ = env.batch_step(None, st, np.array([4]))
+    assert not np.array_equal(env.batch_observe(None, st), env.batch_observe(None, moved))
+    with pytest.raises(ValueError, match="dropoff"):
+        make("taxi", dropoff="sometimes")
+    with pytest.raises(ValueError, match="starts"):
+        make("taxi", starts="random")
+
+
+def test_navix_door_never_closes_again():
+    env = make("doorkey", exploring_starts=False, reclosable_door=False)
+    st = env.batch_reset(np.random.default_rng(0), 1)
+    door = st["door"][0]
+    st = dict(st, pos=np.array([door - mg.DIR_VEC[0]]), dir=np.array([0]), has_key=np.array([True]))
+    opened, _, _ = env.batch_step(None, st, np.array([5]))
+    assert opened["door_state"][0] == mg.DOOR_OPEN
+    again, _, _ = env.batch_step(None, opened, np.array([5]))
+    assert again["door_state"][0] == mg.DOOR_OPEN
+    minigrid, _, _ = make("doorkey").batch_step(None, opened, np.array([5]))
+    assert minigrid["door_state"][0] == mg.DOOR_CLOSED
+
+
+def test_cell_mean_r2_sees_determined_and_independent_factors():
+    rng = np.random.default_rng(0)
+    a, b = rng.integers(0, 3, 4000), rng.integers(0, 3, 4000)
+    states = np.stack([a, b, a + 3 * b], axis=1).astype(np.float32)  # the third is a function of the others
+    r2 = ladder.cell_mean_r2(states, seed=0)
+    assert r2[2] > 0.99 and r2[0] > 0.99  # a = c - 3b
+    independent = ladder.cell_mean_r2(states[:, :2], seed=0)
+    assert np.all(independent < 0.01)
+    with pytest.raises(ValueError, match="states"):
+        ladder.cell_mean_r2(np.zeros(5), seed=0)
+
+
+def test_our_taxi_riding_is_nearly_determined_and_visgrid_s_is_not():
+    ours = collect("taxi", 4000, seed=0).state
+    theirs = ladder.collect_protocol("taxi", "visgrid", 4000, seed=0).state
+    riding = 4
+    assert ladder.cell_mean_r2(ours, seed=0)[riding] > 2 * ladder.cell_mean_r2(theirs, seed=0)[riding]
+    assert ladder.marginals("taxi", ours)["waiting_on_depot"] == 1.0
+    assert ladder.marginals("taxi", theirs)["waiting_on_depot"] < 0.5
+
+
+def test_rung_configs_are_deterministic_and_checked():
+    first, second = ladder.ladder(), ladder.ladder()
+    assert list(first) == list(second)
+    assert all(first[n].config_hash == second[n].config_hash for n in first)
+    assert len({r.config_hash for r in first.values()}) == len(first)
+    assert ladder.ladder((0,))["ch3_ladder_d_taxi_ours"].config_hash != first["ch3_ladder_d_taxi_ours"].config_hash
+    cell = first["ch3_ladder_c_taxi_all_negatives"].cell("acf")
+    assert dict(cell.method_config)["n_negatives"] is None
+    json.dumps(first["ch3_ladder_a_taxi_visgrid"].as_config())
+    with pytest.raises(ValueError, match="protocol"):
+        ladder.Rung("d", "taxi", "x", protocol="navix")
+    with pytest.raises(ValueError, match="budget"):
+        ladder.Rung("d", "taxi", "x", budget=(("epochs", 3),))
+
+
+def test_mixed_inputs_are_an_invertible_mixing_of_the_standardised_factors():
+    data = collect("taxi", 500, seed=0)
+    train, evaluation = ladder.mixed_inputs(data, data.take(np.arange(100)), seed=0)
+    k = data.state.shape[1]
+    assert train.obs.shape == (500, ladder.MIXING_WIDTH_PER_FACTOR * k) and train.obs.dtype == np.float32
+    np.testing.assert_array_equal(evaluation.obs, train.obs[:100])
+    from actlib.data import random_mlp_mixing
+
+    mixing = random_mlp_mixing(0, k, ladder.MIXING_WIDTH_PER_FACTOR * k, depth=ladder.MIXING_DEPTH)
+    sd = np.where(data.state.std(0) > 0, data.state.std(0), 1.0)
+    np.testing.assert_allclose(mixing.invert(train.next_obs) * sd + data.state.mean(0), data.next_state, atol=1e-3)
+
+
+def test_a_tiny_rung_runs_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(ladder, "BACKUP_DIR", tmp_path / "backup")
+    rung = ladder.Rung("a", "taxi", "visgrid", protocol="visgrid", inputs="mixed_factors", seeds=(0,),
+                       methods=(("acf", ()),), budget=(("n_train", 400), ("n_eval", 300), ("steps", 5), ("batch_size", 32)))
+    values = ladder.run_rung(rung)
+    assert set(values["methods"]) == {"acf"}
+    for entry in values["methods"].values():
+        row = entry["per_seed"][0]
+        assert np.array(row["r2"]).shape == (6, 6) and 0.0 <= row["diag"] <= 1.0
+    assert len(values["data"]["b_cell_mean"]) == 6
+    ladder.store_rung(rung, values, wall_time_s=1.0, command="test", origin={})
+    assert (tmp_path / "backup" / f"{rung.name}.json").is_file()
+    assert ladder.stored_result(rung)["values"]["variant"] == "visgrid"
+    other = ladder.Rung("a", "taxi", "visgrid", protocol="visgrid", inputs="mixed_factors", seeds=(1,),
+                        methods=rung.methods, budget=rung.budget)
+    assert ladder.stored_result(other) is None
