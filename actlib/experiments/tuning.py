@@ -1,0 +1,672 @@
+"""Random search over the hyperparameters of Chapter 3's factorization runs (§3.3), with Optuna.
+
+The thesis: "We tune all methods via random search in their respective hyperparameter space and
+train 5 seeds for each method." This module runs that search, one Optuna study per
+(method, domain), with equal effort for every method: the same number of trials, the same step
+budget per trial and the same pruning rule.
+
+What a trial does (:func:`run_study`):
+
+1. :class:`optuna.samplers.RandomSampler` draws a configuration from the method's space in
+   :data:`SEARCH_SPACES`. The sampler of the ``k``-th trial to finish is seeded with
+   ``(seed, k)`` (:func:`slot_seed`), so a search gives the same configurations whether it runs in
+   one sitting or is resumed, and a trial killed midway is retried with the configuration it had.
+2. The configuration becomes a :class:`~actlib.experiments.factorization.FactorizationCell` of the
+   study's mode (:func:`actlib.experiments.factorization.make_cell`, one training seed,
+   :data:`TUNING_SEED`) and trains on the cell's training data (``data_seed``) exactly as
+   :func:`actlib.train.fit` would (same initialisation, minibatches and keys), in segments.
+3. After ``r0 = steps // 10`` and ``3 r0`` steps, the latents of the **validation** set are scored
+   and reported to :class:`optuna.pruners.SuccessiveHalvingPruner` (reduction factor 3): a trial
+   continues only while its score is in the top third of the trials that reached the same step
+   (Optuna's asynchronous rule; the first trials are compared with fewer), so most steps go to
+   promising configurations. A trial whose loss turns NaN/Inf is pruned (``diverged``).
+4. The score is the mean diagonal R² of the Hungarian-aligned R² matrix
+   (:func:`actlib.experiments.factorization.score_latents`); on the toy DBN domains of Chapter 4
+   it is the corrected diagonal of Eq. 4.32, the score Chapter 4 reports there.
+
+Validation, never test. The cells of Table 3.2 train on data collected with ``data_seed`` and
+report scores on data collected with ``data_seed + 1``. Trials are scored on a third set,
+collected with ``data_seed + 2`` (:data:`VALIDATION_SEED_OFFSET`), of the same size and from the
+same distribution (uniform random actions); the reported evaluation set is never collected here.
+
+Records. Everything lives in an Optuna journal, ``data/tuning/<study>.jsonl`` with
+``<study> = <chapter>_<domain>_<method>_<mode>`` (:func:`study_name`), one JSON object a line,
+appended and fsynced per operation (:class:`optuna.storages.JournalStorage` over a
+:class:`optuna.storages.journal.JournalFileBackend`). Per trial: the sampled parameters, the
+full cell configuration and its hash, the validation score at every report step, the final
+validation scores, the final training loss (mean of the last 100 steps) and its unweighted terms,
+the steps trained and the wall time. The study records its budget, seeds and space; resuming it
+with another budget is refused.
+
+Resuming. Run the same command again: the trials that finished (complete or pruned) are counted
+and only the missing ones run. A trial left ``RUNNING`` by a killed process is marked ``FAIL``
+(never counted; its rung scores, like every trial's, stay visible to the pruner). An unfinished
+last line (a process killed while appending) is ignored by Optuna's reader; :func:`run_study`
+drops it before appending, which would otherwise turn it into an error in the middle of the file.
+A corrupt line elsewhere raises ``ValueError`` naming it (Optuna cannot read such a journal). One process per study: a second one is refused
+(an exclusive ``flock`` on the journal while a search runs).
+
+Usage::
+
+    python -m actlib.experiments.tuning --method acf --domain taxi --trials 16 --mode quick
+    python -m actlib.experiments.tuning --method acf --domain taxi --summary   # print the table
+
+    from actlib.experiments.tuning import best_config, summary
+    from actlib.experiments.factorization import make_cell
+    cell = make_cell("taxi", "acf", mode="full", **best_config("acf", "taxi"))
+
+:func:`best_config` returns the winning trial's ``learning_rate``, ``batch_size`` and
+``method_config`` (the make-cell defaults with the tuned values on top): the overrides of
+:func:`~actlib.experiments.factorization.make_cell`, so full mode runs the tuned configuration
+at its own budget and seeds. The stored cells of ``actlib.reproduce`` do not read it (that would
+change their config hashes); wiring it in is the caller's decision. :func:`summary` gives every
+trial as a JSON-able table, with the configuration the validation score picks and the one the
+lowest final training loss would pick (an unsupervised criterion; note that the loss of one
+configuration is a sum weighted by its own λs, so it compares poorly across configurations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import fcntl
+import json
+import math
+import sys
+import time
+import warnings
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from actlib.config import check_mode
+from actlib.experiments.factorization import (
+    DOMAINS,
+    METHODS,
+    TOY_DBN_DOMAINS,
+    FactorizationCell,
+    chapter_of,
+    make_cell,
+    score_latents,
+)
+
+__all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
+           "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
+           "journal_path", "slot_seed", "config_from_params", "run_study", "best_config", "summary",
+           "main"]
+
+#: Training seed of every trial (the first seed of the reported cells).
+TUNING_SEED = 0
+#: Validation data are collected with ``data_seed + 2``: the cells train on ``data_seed`` and
+#: report on ``data_seed + 1``.
+VALIDATION_SEED_OFFSET = 2
+#: Reduction factor η of the successive-halving pruner: reports after ``steps // 10`` and
+#: ``η * (steps // 10)`` steps, a third of the trials surviving each.
+REDUCTION_FACTOR = 3
+#: Version of what :func:`run_study` records (``format`` in the study's ``spec`` attribute).
+_FORMAT = 1
+#: Steps whose losses are averaged into ``final_loss`` (as ``score_cell``).
+_LOSS_WINDOW = 100
+
+
+# ---------------------------------------------------------------------------------------------
+# Search spaces
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class LogUniform:
+    """A float drawn log-uniformly from ``[low, high]``."""
+
+    low: float
+    high: float
+
+    def suggest(self, trial, name: str) -> float:
+        return trial.suggest_float(name, self.low, self.high, log=True)
+
+    def decode(self, value) -> float:
+        return float(value)
+
+    def describe(self) -> dict[str, Any]:
+        return {"log_uniform": [self.low, self.high]}
+
+
+@dataclasses.dataclass(frozen=True)
+class Choice:
+    """One of ``choices`` (ints, floats, strings or None), uniformly."""
+
+    choices: tuple
+
+    def suggest(self, trial, name: str):
+        return trial.suggest_categorical(name, self.choices)
+
+    def decode(self, value):
+        return value
+
+    def describe(self) -> dict[str, Any]:
+        return {"choice": list(self.choices)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Widths:
+    """Hidden widths, one tuple of ``choices`` uniformly; Optuna stores the label ``"256x256"``."""
+
+    choices: tuple[tuple[int, ...], ...]
+
+    @staticmethod
+    def label(widths: tuple[int, ...]) -> str:
+        return "x".join(str(w) for w in widths)
+
+    def suggest(self, trial, name: str) -> str:
+        return trial.suggest_categorical(name, tuple(self.label(c) for c in self.choices))
+
+    def decode(self, value: str) -> tuple[int, ...]:
+        return tuple(int(w) for w in value.split("x"))
+
+    def describe(self) -> dict[str, Any]:
+        return {"choice": [self.label(c) for c in self.choices]}
+
+
+#: Fields of :class:`~actlib.experiments.factorization.FactorizationCell` a space may tune; every
+#: other name in a space is a field of the method's ``Config``.
+CELL_FIELDS = ("learning_rate", "batch_size")
+
+_LAMBDA = LogUniform(0.1, 10.0)
+_COMMON = {
+    "learning_rate": LogUniform(1e-4, 3e-3),                       # AdamW, default 1e-3
+    "batch_size": Choice((64, 128, 256)),                          # default 128
+    "encoder_hidden": Widths(((128, 128), (256, 256), (512, 512), (256, 256, 256))),  # default 256x256
+}
+_NOISE = LogUniform(0.01, 0.3)                                     # latent noise, default 0.05
+
+#: The space of each method: parameter name (a config field) -> distribution. Every method
+#: shares the optimiser, batch and encoder dimensions; the rest are its own loss weights and
+#: settings, around the defaults of its ``Config`` (all λ = 1). ACF's ``n_negatives`` None means
+#: every other sample of the batch (Algorithm 1); the stored cells use 32.
+SEARCH_SPACES: dict[str, dict[str, LogUniform | Choice | Widths]] = {
+    "acf": {**_COMMON, "noise_std": _NOISE, "n_negatives": Choice((8, 16, 32, 64, None)),
+            "lambda_align": _LAMBDA, "lambda_fwd": _LAMBDA, "lambda_inv": _LAMBDA, "lambda_pi": _LAMBDA},
+    "gcl": {**_COMMON, "noise_std": _NOISE, "n_negatives": Choice((1, 2, 4, 8))},
+    "markov": {**_COMMON, "lambda_inv": _LAMBDA, "lambda_ratio": _LAMBDA, "lambda_smooth": _LAMBDA,
+               "smooth_threshold": LogUniform(0.01, 1.0)},
+    "dms": {**_COMMON, "beta": _LAMBDA, "lambda_z": LogUniform(0.01, 1.0), "lambda_a": LogUniform(0.01, 1.0)},
+    "vae": {**_COMMON, "beta": _LAMBDA},
+}
+
+_ALL_DOMAINS = {**DOMAINS, **TOY_DBN_DOMAINS}
+
+
+def config_from_params(method: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The :func:`make_cell` overrides of Optuna ``params`` (names of :data:`SEARCH_SPACES`):
+    ``{"learning_rate", "batch_size", "method_config"}``, the method config being the cell's
+    defaults with the sampled values on top."""
+    space = SEARCH_SPACES[method]
+    unknown = sorted(set(params) - set(space))
+    if unknown:
+        raise KeyError(f"parameters {unknown} are not in the {method!r} search space {sorted(space)}")
+    values = {name: space[name].decode(value) for name, value in params.items()}
+    defaults = dict(make_cell("grid2d", method, mode="quick").method_config)  # the same on every domain
+    return {**{name: values[name] for name in CELL_FIELDS if name in values},
+            "method_config": {**defaults, **{k: v for k, v in values.items() if k not in CELL_FIELDS}}}
+
+
+# ---------------------------------------------------------------------------------------------
+# Studies
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class StudySpec:
+    """What fixes a study: the (method, domain), the budget of every trial and the seeds.
+
+    Attributes:
+        method, domain: keys of ``METHODS`` and of ``DOMAINS`` / ``TOY_DBN_DOMAINS``.
+        mode: the budget's mode (``make_cell``); steps, n_train, n_eval: the budget itself.
+        seed: seed of the sampler (:func:`slot_seed`).
+        data_seed: the cells' data seed; validation data use ``data_seed + 2``.
+    """
+
+    method: str
+    domain: str
+    mode: str
+    steps: int
+    n_train: int
+    n_eval: int
+    seed: int
+    data_seed: int
+
+    @property
+    def validation_seed(self) -> int:
+        return self.data_seed + VALIDATION_SEED_OFFSET
+
+    @property
+    def report_steps(self) -> tuple[int, int]:
+        """Steps at which the validation score goes to the pruner: ``r0`` and ``η r0``."""
+        first = max(1, self.steps // 10)
+        return first, REDUCTION_FACTOR * first
+
+    def attrs(self) -> dict[str, Any]:
+        """What the study stores as its user attribute ``spec`` (JSON)."""
+        return {"format": _FORMAT, **dataclasses.asdict(self), "validation_seed": self.validation_seed,
+                "tuning_seed": TUNING_SEED, "report_steps": list(self.report_steps),
+                "reduction_factor": REDUCTION_FACTOR,
+                "space": {name: dim.describe() for name, dim in SEARCH_SPACES[self.method].items()}}
+
+
+def _check_int(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return int(value)
+
+
+def study_spec(method: str, domain: str, *, mode: str = "quick", seed: int = 0, steps: int | None = None,
+               n_train: int | None = None, n_eval: int | None = None) -> StudySpec:
+    """The :class:`StudySpec` of ``method`` on ``domain`` at ``mode``'s budget (``make_cell``);
+    ``steps``, ``n_train``, ``n_eval`` override it (small values for tests).
+
+    Raises:
+        KeyError: unknown method or domain (named). ValueError: a bad mode or budget (named).
+    """
+    if method not in METHODS:
+        raise KeyError(f"unknown method {method!r}; known: {sorted(METHODS)}")
+    if domain not in _ALL_DOMAINS:
+        raise KeyError(f"unknown domain {domain!r}; known: {sorted(_ALL_DOMAINS)}")
+    mode = check_mode(mode)
+    cell = make_cell(domain, method, mode=mode)
+    budget = {"steps": cell.steps if steps is None else steps,
+              "n_train": cell.n_train if n_train is None else n_train,
+              "n_eval": cell.n_eval if n_eval is None else n_eval}
+    for name, value in budget.items():
+        _check_int(name, value, 1)
+    return StudySpec(method=method, domain=domain, mode=mode, seed=_check_int("seed", seed, 0),
+                     data_seed=cell.data_seed, **budget)
+
+
+def study_name(method: str, domain: str, mode: str = "quick") -> str:
+    """``<chapter>_<domain>_<method>_<mode>``, e.g. ``ch3_taxi_acf_quick``."""
+    return f"{chapter_of(domain)}_{domain}_{method}_{mode}"
+
+
+def journal_path(method: str, domain: str, mode: str = "quick", directory: str | Path | None = None) -> Path:
+    """``<directory>/<study>.jsonl``; the default directory is ``data/tuning`` (``$ACTLIB_DATA``)."""
+    if directory is None:
+        from actlib.results import data_dir
+
+        directory = data_dir() / "tuning"
+    return Path(directory) / f"{study_name(method, domain, mode)}.jsonl"
+
+
+def slot_seed(seed: int, slot: int) -> int:
+    """Seed of the sampler that draws the ``slot``-th finished trial's configuration."""
+    return int(np.random.SeedSequence([seed, slot]).generate_state(1)[0])
+
+
+def _parses(line: bytes) -> bool:
+    try:
+        json.loads(line)
+    except ValueError:  # JSONDecodeError, UnicodeDecodeError
+        return False
+    return True
+
+
+def _drop_unfinished_last_line(path: Path) -> None:
+    """Remove a last line that Optuna's reader skips (no newline, or not JSON): left by a process
+    killed while appending, it would become a mid-file error once another line follows.
+
+    Raises:
+        ValueError: a line other than the last is not JSON (Optuna cannot read the journal).
+    """
+    if not path.is_file():
+        return
+    content = path.read_bytes()
+    *complete, tail = content.split(b"\n")  # tail: b"" after a final newline, else the unfinished line
+    lines = [line + b"\n" for line in complete] + ([tail] if tail else [])
+    bad = [i for i, line in enumerate(lines) if not (line.endswith(b"\n") and _parses(line))]
+    if not bad:
+        return
+    if bad != [len(lines) - 1]:
+        raise ValueError(f"{path}: journal line {bad[0] + 1} of {len(lines)} is not JSON; Optuna cannot read "
+                         "the study (restore the file from git)")
+    warnings.warn(f"{path}: dropping an unfinished last journal line ({len(lines[-1])} bytes), "
+                  "which Optuna ignores", RuntimeWarning, stacklevel=3)
+    with path.open("r+b") as f:
+        f.truncate(len(content) - len(lines[-1]))
+
+
+@contextlib.contextmanager
+def _exclusive(path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the journal, refusing a second process on the same study."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("ab") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RuntimeError(f"another process is running the study in {path}") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _storage(path: Path):
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return JournalStorage(JournalFileBackend(str(path)))
+
+
+def _load(path: Path, name: str):
+    import optuna
+
+    if not path.is_file() or path.stat().st_size == 0:
+        raise FileNotFoundError(f"no tuning journal at {path}; run: python -m actlib.experiments.tuning "
+                                f"--method ... --domain ... --trials 16")
+    return optuna.load_study(study_name=name, storage=_storage(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# Training in segments
+# ---------------------------------------------------------------------------------------------
+
+class _Trainer:
+    """:func:`actlib.train.fit`'s training of one seed, advanced step by step to report scores.
+
+    The same initialisation, optimiser (AdamW), minibatches and per-step keys as
+    ``fit(method.loss, method.init, data, steps=..., seed=seed, ...)`` (step ``i`` uses
+    ``fold_in(key, i)``, so segments of any length give fit's result, up to the rounding of an
+    initialisation run outside ``jit``), from fit's own chunk runner.
+    """
+
+    def __init__(self, method, data: dict[str, np.ndarray], *, seed: int, batch_size: int,
+                 learning_rate: float, execution: Mapping[str, str]):
+        import jax
+        import jax.numpy as jnp
+
+        from actlib.train import _chunk_runner, _make_chunk_runner, default_optimizer
+
+        optimizer = default_optimizer(learning_rate)
+        device_data = jax.tree_util.tree_map(jnp.asarray, data)
+        run, step = _make_chunk_runner(method.loss, optimizer, device_data, len(data["obs"]), batch_size)
+
+        # fit's init_one, run eagerly on one seed (compiling it took ~7 s a trial) with the seed axis added
+        init_key, train_key = jax.random.split(jax.random.key(seed))
+        params = method.init(init_key)
+        self.carry = jax.tree_util.tree_map(lambda x: x[None], (params, optimizer.init(params)))
+        self.keys = train_key[None]
+        self.run_chunk = _chunk_runner(run, step, execution["loop"], execution["seed_batching"])
+        self.method = method
+        self.done = 0
+        self.losses: list[np.ndarray] = []
+        self.aux: list[dict[str, np.ndarray]] = []
+
+    def advance(self, to: int, chunk: int) -> bool:
+        """Train up to step ``to`` in chunks of ``chunk`` steps; False if a loss became NaN/Inf."""
+        while self.done < to:
+            length = min(chunk, to - self.done)
+            self.carry, (losses, aux) = self.run_chunk(self.carry, self.keys, self.done, length)
+            losses = np.asarray(losses)[0]
+            self.losses.append(losses)
+            self.aux.append({k: np.asarray(v)[0] for k, v in aux.items()})
+            self.done += length
+            if not np.isfinite(losses).all():
+                return False
+        return True
+
+    def params(self):
+        import jax
+
+        return jax.tree_util.tree_map(lambda x: x[0], self.carry[0])
+
+    def encode(self, obs) -> np.ndarray:
+        """Latents ``[N, K]`` of ``obs`` under the current parameters."""
+        return np.asarray(self.method.encode(self.params(), obs))
+
+    def final_loss(self) -> tuple[float, dict[str, float]]:
+        """Mean loss and mean auxiliary terms of the last :data:`_LOSS_WINDOW` steps."""
+        losses = np.concatenate(self.losses)[-_LOSS_WINDOW:]
+        aux = {k: float(np.mean(np.concatenate([a[k] for a in self.aux])[-_LOSS_WINDOW:])) for k in self.aux[0]}
+        return float(np.mean(losses)), aux
+
+
+# ---------------------------------------------------------------------------------------------
+# The search
+# ---------------------------------------------------------------------------------------------
+
+class _Data:
+    """A study's training data (``data_seed``) and validation data (``data_seed + 2``)."""
+
+    def __init__(self, spec: StudySpec):
+        from actlib.envs import collect
+        from actlib.methods.acf import observation_mean
+
+        self.train = collect(spec.domain, spec.n_train, seed=spec.data_seed)
+        self.validation = collect(spec.domain, spec.n_eval, seed=spec.validation_seed)
+        self.n_actions = int(max(self.train.action.max(), self.validation.action.max())) + 1
+        self.input_mean = observation_mean(self.train.obs)
+        self.baseline = None
+        if spec.domain in TOY_DBN_DOMAINS:
+            from actlib.metrics import baseline_r2
+
+            self.baseline = baseline_r2(self.validation.state, seed=spec.data_seed)
+
+    def score(self, z: np.ndarray) -> dict[str, Any]:
+        """Validation scores of latents ``z`` ``[N, K]``; ``value`` is the search's objective."""
+        entry = score_latents(z, self.validation.state, seed=TUNING_SEED, baseline=self.baseline)
+        scores = {k: entry[k] for k in ("diag", "off_ch3", "off_mean", "off_max")}
+        if self.baseline is not None:
+            scores["corrected_diag"] = entry["corrected"]["diag"]
+        return {**scores, "value": scores.get("corrected_diag", scores["diag"])}
+
+
+def _trial_cell(spec: StudySpec, overrides: Mapping[str, Any]) -> FactorizationCell:
+    return make_cell(spec.domain, spec.method, mode=spec.mode, seeds=(TUNING_SEED,), steps=spec.steps,
+                     n_train=spec.n_train, n_eval=spec.n_eval, **overrides)
+
+
+def _objective(trial, spec: StudySpec, data: _Data) -> float:
+    """Train and score one sampled configuration; raises ``optuna.TrialPruned`` when pruned."""
+    import optuna
+
+    from actlib.experiments.factorization import training_execution
+
+    start = time.perf_counter()
+    space = SEARCH_SPACES[spec.method]
+    cell = _trial_cell(spec, config_from_params(spec.method, {n: d.suggest(trial, n) for n, d in space.items()}))
+    trial.set_user_attr("config", {**cell.as_config(), "config_hash": cell.config_hash})
+    method = METHODS[spec.method](_ALL_DOMAINS[spec.domain], data.n_actions, data.train.obs.shape[1:],
+                                  input_mean=data.input_mean, **dict(cell.method_config))
+    batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
+    trainer = _Trainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
+                       learning_rate=cell.learning_rate,
+                       execution=training_execution(method, data.train.obs.shape[1:]))
+    chunk = math.gcd(*spec.report_steps, spec.steps)
+
+    def record(**extra) -> None:
+        loss, aux = trainer.final_loss()
+        for key, value in {"final_loss": loss, "final_aux": aux, "steps": trainer.done,
+                           "wall_s": time.perf_counter() - start, **extra}.items():
+            trial.set_user_attr(key, _finite(value))
+
+    for step in spec.report_steps:
+        if step >= spec.steps:
+            break
+        if not trainer.advance(step, chunk):
+            record(diverged=True)
+            raise optuna.TrialPruned(f"loss became NaN/Inf before step {trainer.done}")
+        trial.report(data.score(trainer.encode(data.validation.obs))["value"], step)
+        if trial.should_prune():
+            record(diverged=False)
+            raise optuna.TrialPruned(f"pruned at step {step}")
+    if not trainer.advance(spec.steps, chunk):
+        record(diverged=True)
+        raise optuna.TrialPruned(f"loss became NaN/Inf before step {trainer.done}")
+    scores = data.score(trainer.encode(data.validation.obs))
+    record(diverged=False, validation=scores)
+    return scores["value"]
+
+
+def _finite(value):
+    """``value`` with every NaN/Inf float (in nested dicts too) replaced by None, for JSON."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _finished(study) -> int:
+    from optuna.trial import TrialState
+
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+
+
+def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", seed: int = 0,
+              directory: str | Path | None = None, steps: int | None = None, n_train: int | None = None,
+              n_eval: int | None = None, progress: bool = True) -> Path:
+    """Run the random search of ``method`` on ``domain`` until ``trials`` trials have finished.
+
+    Resumes the journal :func:`journal_path` ``(method, domain, mode, directory)``: finished
+    trials (complete or pruned) count, a trial left running by a killed process is marked failed,
+    and only the missing trials run. ``steps``, ``n_train``, ``n_eval`` override the mode's
+    budget (:func:`study_spec`); a journal made with another budget or seed is refused.
+
+    Returns:
+        The journal's path.
+
+    Raises:
+        KeyError: unknown ``method``/``domain``. ValueError: ``trials < 1``, a bad budget, or a
+        journal of another budget. RuntimeError: another process holds the study.
+    """
+    import optuna
+    from optuna.trial import TrialState
+
+    trials = _check_int("trials", trials, 1)
+    spec = study_spec(method, domain, mode=mode, seed=seed, steps=steps, n_train=n_train, n_eval=n_eval)
+    path = journal_path(method, domain, spec.mode, directory)
+    name = study_name(method, domain, spec.mode)
+    pruner = optuna.pruners.SuccessiveHalvingPruner(min_resource=spec.report_steps[0],
+                                                    reduction_factor=REDUCTION_FACTOR)
+    with _exclusive(path):
+        _drop_unfinished_last_line(path)
+        storage = _storage(path)
+        # create_study(load_if_exists=True) would append a duplicate creation record every sitting
+        if name in optuna.get_all_study_names(storage):
+            study = optuna.load_study(study_name=name, storage=storage)
+        else:
+            study = optuna.create_study(study_name=name, storage=storage, direction="maximize")
+        if "spec" not in study.user_attrs:
+            study.set_user_attr("spec", spec.attrs())
+        elif study.user_attrs["spec"] != json.loads(json.dumps(spec.attrs())):
+            raise ValueError(f"{path} holds a study with another budget, seed or space "
+                             f"({study.user_attrs['spec']}), not {spec.attrs()}: use another directory")
+        for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            study.tell(stale.number, state=TrialState.FAIL)
+        data = None
+        while (done := _finished(study)) < trials:
+            if data is None:
+                data = _Data(spec)
+            sampler = optuna.samplers.RandomSampler(seed=slot_seed(spec.seed, done))
+            study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
+            trial = study.ask()
+            try:
+                value = _objective(trial, spec, data)
+            except optuna.TrialPruned:
+                study.tell(trial, state=TrialState.PRUNED)
+            except BaseException:
+                study.tell(trial, state=TrialState.FAIL)
+                raise
+            else:
+                study.tell(trial, value)
+            if progress:
+                row = _row(study.trials[trial.number])
+                print(f"{name} trial {row['number']} ({done + 1}/{trials}): {row['state']}, value "
+                      f"{row['value']}, {row['steps']} steps, {row['wall_s']:.1f} s", file=sys.stderr)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the records
+# ---------------------------------------------------------------------------------------------
+
+def _row(trial) -> dict[str, Any]:
+    """One trial as a JSON-able dict (``value``: its last validation score)."""
+    attrs = trial.user_attrs
+    return {"number": trial.number, "state": trial.state.name, "params": dict(trial.params),
+            "value": trial.value if trial.value is None or math.isfinite(trial.value) else None,
+            "intermediate": {str(step): v for step, v in sorted(trial.intermediate_values.items())},
+            "validation": attrs.get("validation"), "final_loss": attrs.get("final_loss"),
+            "final_aux": attrs.get("final_aux"), "steps": attrs.get("steps"),
+            "wall_s": attrs.get("wall_s"), "diverged": attrs.get("diverged"),
+            "config_hash": attrs.get("config", {}).get("config_hash")}
+
+
+def _study(method: str, domain: str, mode: str, directory):
+    spec = study_spec(method, domain, mode=mode)
+    return _load(journal_path(method, domain, spec.mode, directory), study_name(method, domain, spec.mode))
+
+
+def best_config(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> dict[str, Any]:
+    """The overrides of the complete trial with the best validation score:
+    ``{"learning_rate", "batch_size", "method_config"}``, for
+    ``make_cell(domain, method, mode="full", **best_config(method, domain))``.
+
+    Raises:
+        FileNotFoundError: no journal. ValueError: no trial completed yet.
+    """
+    from optuna.trial import TrialState
+
+    study = _study(method, domain, mode, directory)
+    if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        raise ValueError(f"study {study.study_name!r} has no complete trial yet")
+    return config_from_params(method, study.best_trial.params)
+
+
+def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> dict[str, Any]:
+    """Every trial of the study as a JSON-able table, and the picks of two criteria.
+
+    Returns:
+        ``{"study", "spec", "counts", "trials", "best_validation", "best_training_loss"}``:
+        ``spec`` is the study's budget and space; ``counts`` the trials per state; ``trials`` one
+        row per trial (:func:`_row`); ``best_validation`` the complete trial with the highest
+        validation score and ``best_training_loss`` the complete trial with the lowest final
+        training loss (None when no trial completed), each ``{"number", "value", "final_loss",
+        "config"}``.
+    """
+    study = _study(method, domain, mode, directory)
+    rows = [_row(t) for t in study.get_trials(deepcopy=False)]
+    complete = [r for r in rows if r["state"] == "COMPLETE" and r["value"] is not None]
+
+    def pick(row):
+        if row is None:
+            return None
+        return {"number": row["number"], "value": row["value"], "final_loss": row["final_loss"],
+                "config": config_from_params(method, row["params"])}
+
+    counts: dict[str, int] = {}
+    for row in rows:
+        counts[row["state"]] = counts.get(row["state"], 0) + 1
+    by_loss = [r for r in complete if r["final_loss"] is not None]
+    return {"study": study.study_name, "spec": study.user_attrs["spec"], "counts": counts, "trials": rows,
+            "best_validation": pick(max(complete, key=lambda r: r["value"], default=None)),
+            "best_training_loss": pick(min(by_loss, key=lambda r: r["final_loss"], default=None))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: run (or resume) a study, or print its :func:`summary` as JSON."""
+    parser = argparse.ArgumentParser(prog="python -m actlib.experiments.tuning", description=__doc__.split("\n")[0])
+    parser.add_argument("--method", required=True, choices=sorted(METHODS))
+    parser.add_argument("--domain", required=True, choices=sorted(_ALL_DOMAINS))
+    parser.add_argument("--trials", type=int, default=16, help="finished trials wanted (default 16)")
+    parser.add_argument("--mode", default="quick", help="budget of each trial: quick or full (default quick)")
+    parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    parser.add_argument("--directory", default=None, help="journal folder (default data/tuning)")
+    parser.add_argument("--summary", action="store_true", help="print the study's table and exit")
+    args = parser.parse_args(argv)
+    if not args.summary:
+        run_study(args.method, args.domain, args.trials, mode=args.mode, seed=args.seed, directory=args.directory)
+    table = summary(args.method, args.domain, mode=args.mode, directory=args.directory)
+    print(json.dumps(table, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,245 @@
+"""Random search of Chapter 3's factorization runs (actlib.experiments.tuning): spaces, journal,
+determinism, resuming, validation data, records.
+
+The studies here are tiny (Markov on Grid2D, 512 transitions, 20 steps): their cost is mostly
+compiling each trial's training step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import importlib
+import json
+import shutil
+
+import numpy as np
+import optuna
+import pytest
+
+from actlib.experiments import tuning
+from actlib.experiments.factorization import METHODS, FactorizationCell, make_cell
+
+TINY = {"steps": 20, "n_train": 512, "n_eval": 256}
+METHOD, DOMAIN = "markov", "grid2d"
+CONFIGS = {"acf": "ACFConfig", "gcl": "GCLConfig", "markov": "MarkovConfig", "dms": "DMSConfig", "vae": "VAEConfig"}
+
+
+def _config_class(method):
+    return getattr(importlib.import_module(f"actlib.methods.{method}"), CONFIGS[method])
+
+
+def _trials(directory):
+    study = optuna.load_study(study_name=tuning.study_name(METHOD, DOMAIN),
+                              storage=tuning._storage(tuning.journal_path(METHOD, DOMAIN, directory=directory)))
+    return study.get_trials()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """A finished 3-trial study, run in one sitting."""
+    directory = tmp_path_factory.mktemp("reference")
+    tuning.run_study(METHOD, DOMAIN, 3, directory=directory, progress=False, **TINY)
+    return directory
+
+
+def test_spaces_cover_every_method_and_name_only_real_fields():
+    assert set(tuning.SEARCH_SPACES) == set(METHODS)
+    cell_fields = {f.name for f in dataclasses.fields(FactorizationCell)}
+    assert set(tuning.CELL_FIELDS) <= cell_fields
+    for method, space in tuning.SEARCH_SPACES.items():
+        fields = {f.name for f in dataclasses.fields(_config_class(method))}
+        config_names = set(space) - set(tuning.CELL_FIELDS)
+        assert config_names <= fields - {"n_factors", "n_actions"}, (method, config_names - fields)
+        assert set(tuning.CELL_FIELDS) <= set(space), method  # every method tunes the optimiser and batch
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_sampled_configs_build_the_methods_config(method):
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1), direction="maximize")
+    for _ in range(5):
+        trial = study.ask()
+        space = tuning.SEARCH_SPACES[method]
+        overrides = tuning.config_from_params(method, {n: d.suggest(trial, n) for n, d in space.items()})
+        config = _config_class(method)(n_factors=2, n_actions=5, **overrides["method_config"])
+        cell = make_cell(DOMAIN, method, mode="quick", **overrides)
+        assert cell.learning_rate == overrides["learning_rate"] and cell.batch_size == overrides["batch_size"]
+        assert 1e-4 <= cell.learning_rate <= 3e-3
+        assert isinstance(config.encoder_hidden, tuple) and all(isinstance(w, int) for w in config.encoder_hidden)
+        study.tell(trial, 0.0)
+
+
+def test_config_from_params_rejects_unknown_names():
+    with pytest.raises(KeyError, match="not_a_field"):
+        tuning.config_from_params("acf", {"not_a_field": 1.0})
+
+
+def test_validation_data_differ_from_the_reported_evaluation_data():
+    from actlib.envs import collect
+
+    spec = tuning.study_spec(METHOD, DOMAIN, **TINY)
+    cell = make_cell(DOMAIN, METHOD, mode="quick")
+    assert spec.data_seed == cell.data_seed
+    assert spec.validation_seed not in (cell.data_seed, cell.data_seed + 1)  # train, reported evaluation
+    data = tuning._Data(spec)
+    evaluation = collect(DOMAIN, spec.n_eval, seed=cell.data_seed + 1)
+    train = collect(DOMAIN, spec.n_eval, seed=cell.data_seed)
+    assert data.validation.obs.shape == evaluation.obs.shape
+    assert not np.array_equal(data.validation.obs, evaluation.obs)
+    assert not np.array_equal(data.validation.state, evaluation.state)
+    assert not np.array_equal(data.validation.obs, train.obs)
+
+
+def test_a_trial_trains_and_scores_as_its_cell(reference):
+    """A complete trial's training is train_cell's (fit) on its cell; its value is that model's
+    validation score."""
+    from actlib.experiments.factorization import train_cell
+
+    trial = next(t for t in _trials(reference) if t.state == optuna.trial.TrialState.COMPLETE)
+    spec = tuning.study_spec(METHOD, DOMAIN, **TINY)
+    cell = tuning._trial_cell(spec, tuning.config_from_params(METHOD, trial.params))
+    assert cell.config_hash == trial.user_attrs["config"]["config_hash"]
+    trained = train_cell(cell, progress=False)
+    np.testing.assert_allclose(trained.losses[0].mean(), trial.user_attrs["final_loss"], rtol=1e-4)
+    data = tuning._Data(spec)
+    assert data.score(trained.encode(0, data.validation.obs))["value"] == pytest.approx(trial.value, abs=1e-3)
+
+
+def test_configs_are_the_seeded_random_samplers(reference):
+    """Trial k's configuration is what RandomSampler(slot_seed(0, k)) draws: fixed by the seed."""
+    for slot, trial in enumerate(_trials(reference)):
+        study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=tuning.slot_seed(0, slot)))
+        draw = study.ask()
+        assert {n: d.suggest(draw, n) for n, d in tuning.SEARCH_SPACES[METHOD].items()} == trial.params
+
+
+def test_study_records_every_trial(reference):
+    trials = _trials(reference)
+    spec = tuning.study_spec(METHOD, DOMAIN, **TINY)
+    assert len(trials) == 3
+    for trial in trials:
+        assert trial.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+        attrs = trial.user_attrs
+        assert set(trial.params) == set(tuning.SEARCH_SPACES[METHOD])
+        assert attrs["config"]["seeds"] == [tuning.TUNING_SEED] and attrs["config"]["steps"] == spec.steps
+        assert attrs["config"]["method_config"]["lambda_inv"] == trial.params["lambda_inv"]
+        assert np.isfinite(attrs["final_loss"]) and attrs["wall_s"] > 0 and attrs["diverged"] is False
+        assert set(trial.intermediate_values) <= set(spec.report_steps)
+        if trial.state == optuna.trial.TrialState.COMPLETE:
+            assert attrs["steps"] == spec.steps
+            assert sorted(trial.intermediate_values) == list(spec.report_steps)
+            assert trial.value == attrs["validation"]["diag"] and 0 <= trial.value <= 1
+        else:  # pruned at a report step, before the end
+            assert attrs["steps"] == max(trial.intermediate_values) < spec.steps
+
+
+def test_summary_and_best_config(reference):
+    table = tuning.summary(METHOD, DOMAIN, directory=reference)
+    json.dumps(table, allow_nan=False)
+    assert sum(table["counts"].values()) == len(table["trials"]) == 3
+    assert table["spec"]["validation_seed"] == table["spec"]["data_seed"] + 2
+    assert table["spec"]["steps"] == TINY["steps"] and set(table["spec"]["space"]) == set(tuning.SEARCH_SPACES[METHOD])
+    complete = [row for row in table["trials"] if row["state"] == "COMPLETE"]
+    assert complete  # the first trial is always promoted
+    best = max(complete, key=lambda row: row["value"])
+    assert table["best_validation"]["number"] == best["number"]
+    lowest = min(complete, key=lambda row: row["final_loss"])
+    assert table["best_training_loss"]["number"] == lowest["number"]
+    chosen = tuning.best_config(METHOD, DOMAIN, directory=reference)
+    assert chosen == tuning.config_from_params(METHOD, best["params"]) == table["best_validation"]["config"]
+    cell = make_cell(DOMAIN, METHOD, mode="full", **chosen)
+    assert cell.learning_rate == best["params"]["learning_rate"] and cell.steps == 20_000
+
+
+def test_cli_prints_the_summary(reference, capsys):
+    assert tuning.main(["--method", METHOD, "--domain", DOMAIN, "--summary", "--directory", str(reference)]) == 0
+    assert json.loads(capsys.readouterr().out)["study"] == tuning.study_name(METHOD, DOMAIN)
+
+
+def test_resume_after_a_kill_gives_the_uninterrupted_search(reference, tmp_path):
+    """The reference journal cut inside its last trial, mid-line (a process killed while
+    appending), resumes to the same search: that trial is marked failed and run again."""
+    lines = tuning.journal_path(METHOD, DOMAIN, directory=reference).read_bytes().splitlines(keepends=True)
+    last_created = max(i for i, line in enumerate(lines) if json.loads(line)["op_code"] == 4)  # CREATE_TRIAL
+    path = tuning.journal_path(METHOD, DOMAIN, directory=tmp_path)
+    path.write_bytes(b"".join(lines[:last_created + 3]) + lines[last_created + 3][:25])
+    assert [t.state.name for t in _trials(tmp_path)][-1] == "RUNNING"
+    with pytest.warns(RuntimeWarning, match="unfinished last journal line"):
+        tuning.run_study(METHOD, DOMAIN, 3, directory=tmp_path, progress=False, **TINY)
+    resumed, uninterrupted = _trials(tmp_path), _trials(reference)
+    assert [t.state.name for t in resumed] == [t.state.name for t in uninterrupted[:2]] + ["FAIL", uninterrupted[2].state.name]
+    finished = resumed[:2] + resumed[3:]
+    assert [t.params for t in finished] == [t.params for t in uninterrupted]
+    assert [t.value for t in finished] == pytest.approx([t.value for t in uninterrupted], abs=1e-6)
+    assert [t.user_attrs["steps"] for t in finished] == [t.user_attrs["steps"] for t in uninterrupted]
+    journal = path.read_bytes()
+    tuning.run_study(METHOD, DOMAIN, 3, directory=tmp_path, progress=False, **TINY)  # nothing missing
+    assert path.read_bytes() == journal
+    tuning.run_study(METHOD, DOMAIN, 2, directory=tmp_path, progress=False, **TINY)  # fewer wanted: no-op
+    assert path.read_bytes() == journal
+
+
+def test_unfinished_or_corrupt_last_line_is_dropped_as_optuna_ignores_it(reference, tmp_path):
+    source = tuning.journal_path(METHOD, DOMAIN, directory=reference)
+    original = source.read_bytes()
+    path = tmp_path / source.name
+    for tail in (b'{"op_code": 4, "tri', b"not json\n"):
+        path.write_bytes(original + tail)
+        assert len(_trials(tmp_path)) == 3  # Optuna's reader skips the line
+        with pytest.warns(RuntimeWarning, match="unfinished last journal line"):
+            tuning._drop_unfinished_last_line(path)
+        assert path.read_bytes() == original
+    tuning._drop_unfinished_last_line(path)  # a sound journal is left alone
+    assert path.read_bytes() == original
+
+
+def test_corrupt_line_inside_the_journal_raises(reference, tmp_path):
+    lines = tuning.journal_path(METHOD, DOMAIN, directory=reference).read_bytes().splitlines(keepends=True)
+    path = tuning.journal_path(METHOD, DOMAIN, directory=tmp_path)
+    path.write_bytes(b"".join(lines[:3] + [b"{broken\n"] + lines[3:]))
+    with pytest.raises(ValueError, match=r"journal line 4 of \d+ is not JSON"):
+        tuning.run_study(METHOD, DOMAIN, 4, directory=tmp_path, progress=False, **TINY)
+
+
+def test_a_journal_of_another_budget_is_refused(reference, tmp_path):
+    shutil.copytree(reference, tmp_path, dirs_exist_ok=True)
+    with pytest.raises(ValueError, match="another budget"):
+        tuning.run_study(METHOD, DOMAIN, 4, directory=tmp_path, progress=False, **{**TINY, "steps": 30})
+    with pytest.raises(ValueError, match="another budget"):
+        tuning.run_study(METHOD, DOMAIN, 4, directory=tmp_path, seed=1, progress=False, **TINY)
+
+
+def test_a_second_process_on_the_same_study_is_refused(tmp_path):
+    path = tuning.journal_path(METHOD, DOMAIN, directory=tmp_path)
+    with tuning._exclusive(path), path.open("ab") as other:
+        with pytest.raises(BlockingIOError):
+            fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(RuntimeError, match="another process"):
+            tuning.run_study(METHOD, DOMAIN, 1, directory=tmp_path, progress=False, **TINY)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "name"), [
+    ({"method": "pca"}, KeyError, "pca"),
+    ({"domain": "atari"}, KeyError, "atari"),
+    ({"trials": 0}, ValueError, "trials"),
+    ({"trials": 2.5}, ValueError, "trials"),
+    ({"steps": 0}, ValueError, "steps"),
+    ({"seed": -1}, ValueError, "seed"),
+    ({"mode": "slow"}, ValueError, "slow"),
+])
+def test_bad_arguments_raise_naming_them(kwargs, error, name, tmp_path):
+    arguments = {"method": METHOD, "domain": DOMAIN, "trials": 1, **kwargs}
+    with pytest.raises(error, match=name):
+        tuning.run_study(arguments.pop("method"), arguments.pop("domain"), arguments.pop("trials"),
+                         directory=tmp_path, progress=False, **arguments)
+    assert not any(tmp_path.iterdir())  # refused before a journal is made
+
+
+def test_missing_journal_names_the_command(tmp_path):
+    with pytest.raises(FileNotFoundError, match="python -m actlib.experiments.tuning"):
+        tuning.best_config(METHOD, DOMAIN, directory=tmp_path)
+
+
+def test_slot_seeds_are_distinct():
+    seeds = [tuning.slot_seed(seed, slot) for seed in range(4) for slot in range(64)]
+    assert len(set(seeds)) == len(seeds)
