@@ -133,3 +133,41 @@ def test_a_tiny_rung_runs_end_to_end(tmp_path, monkeypatch):
     other = ladder.Rung("a", "taxi", "visgrid", protocol="visgrid", inputs="mixed_factors", seeds=(1,),
                         methods=rung.methods, budget=rung.budget)
     assert ladder.stored_result(other) is None
+
+
+def _record(acf, markov=None, b=(0.5,) * 6):
+    methods = {"acf": {"per_seed": [{"seed": s, "diag": v} for s, v in enumerate(acf)], "train_s": 1.0}}
+    if markov is not None:
+        methods["markov"] = {"per_seed": [{"seed": s, "diag": v} for s, v in enumerate(markov)], "train_s": 1.0}
+    return {"values": {"methods": methods, "data": {"factor_names": list(make("taxi").factor_names),
+                                                     "b_cell_mean": list(b), "marginals": {"riding": 0.25}}}}
+
+
+def test_report_compares_seed_ranges_and_says_what_is_missing():
+    from actlib.experiments import ladder_report as report
+
+    assert report.compare([0.5, 0.6], [0.3, 0.4]) == "beats"
+    assert report.compare([0.3], [0.4, 0.5]) == "loses"
+    assert report.compare([0.3, 0.6], [0.4, 0.5]) == "ties"
+    assert report.effect({0: 0.5, 1: 0.7}, {0: 0.1, 1: 0.3}) == pytest.approx((0.4, True))
+    assert report.effect({0: 0.5}, {0: 0.1, 1: 0.9}) == pytest.approx((0.4, True))  # common seeds only
+    assert report.effect({1: 0.5}, {0: 0.1}) is None
+    with pytest.raises(ValueError, match="at least one"):
+        report.compare([], [0.1])
+
+    empty = {name: None for name in ladder.ladder()}
+    assert all("not yet run" in sentence or "cannot be measured" in sentence
+               for sentence in report.verdicts(empty).values())
+    assert all(row["source"].startswith("not yet run") for row in report.ladder_rows(empty))
+
+    records = dict(empty, ch3_ladder_d_taxi_ours=_record([0.40, 0.42], [0.45, 0.47]),
+                   ch3_ladder_d_taxi_visgrid=_record([0.60, 0.62], [0.50, 0.52]),
+                   ch3_ladder_c_taxi_all_negatives=_record([0.45]))
+    said = report.verdicts(records)
+    assert "ACF loses to Markov" in said["ch03_ladder_d_taxi"] and "ACF beats Markov" in said["ch03_ladder_d_taxi"]
+    assert "(d) visgrid moves ACF the most, by +0.200" in said["ch03_ladder_gap_taxi"]
+    assert "of the 2 single changes" in said["ch03_ladder_gap_taxi"]
+    rows = {(r["rung"], r["variant"], r.get("method")): r for r in report.ladder_rows(records)}
+    assert rows[("d", "visgrid", "acf")]["effect"] == pytest.approx(0.2)
+    assert rows[("c", "all_negatives", "acf")]["effect"] == pytest.approx(0.05)
+    assert [r["protocol"] for r in report.statistics_rows(records)] == ["ours", "visgrid"]

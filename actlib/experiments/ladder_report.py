@@ -1,0 +1,216 @@
+"""Reading the stored diagnosis ladder (:mod:`actlib.experiments.ladder`): table rows and verdicts.
+
+Nothing here trains or recomputes: every number comes from ``data/results/ch3_ladder_*.json``
+(a rung that is not stored, or was stored with another configuration, reads as not yet run).
+
+Verdict rules, stated once so that every sentence of the chapter follows them:
+
+* ACF *beats* a baseline on a rung when every ACF seed's mean diagonal R² is above every baseline
+  seed's, *loses* when every one is below, and *ties* otherwise (the seed ranges overlap).
+* A change's *effect* is the difference of ACF's mean diagonal (mean over the seeds both runs
+  have) between a variant and its reference, at the same budget: for rung (d), the reference protocol against
+  ours; for rung (a), our data through the mixing against our pixels (and the reference protocol
+  through the mixing against ours); for rungs (b), (c), (e), the variant against rung (d) on our
+  protocol. It is *clear* when the two seed ranges do not overlap.
+* The *gap* of a domain is the thesis's ACF mean diagonal (Table 3.2) minus ours on pixels at the
+  quick budget (rung d, our protocol); a change's share of the gap is effect / gap.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from actlib.experiments import ladder as _ladder
+from actlib.experiments.thesis_numbers import TABLE_3_2
+
+__all__ = ["load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows", "verdicts"]
+
+Records = Mapping[str, dict[str, Any] | None]
+
+
+#: Seed sets a rung may be stored with, in order of preference (two seeds, else one).
+SEED_SETS = ((0, 1), (0,))
+
+
+def load_ladder(seed_sets=SEED_SETS) -> dict[str, dict[str, Any] | None]:
+    """Every defined rung's stored record (:func:`ladder.stored_result`) for the first seed set of
+    ``seed_sets`` it is stored with, or None, by name."""
+    out: dict[str, dict[str, Any] | None] = {}
+    for seeds in seed_sets:
+        for name, rung in _ladder.ladder(seeds).items():
+            if out.get(name) is None:
+                out[name] = _ladder.stored_result(rung)
+    return out
+
+
+def diag_by_seed(records: Records, name: str | None, method: str = "acf") -> dict[int, float] | None:
+    """Seed -> mean diagonal R² of ``method`` in the stored rung ``name`` (None if absent)."""
+    record = records.get(name) if name else None
+    if record is None or method not in record["values"]["methods"]:
+        return None
+    return {int(row["seed"]): float(row["diag"]) for row in record["values"]["methods"][method]["per_seed"]}
+
+
+def diag_seeds(records: Records, name: str | None, method: str = "acf") -> list[float] | None:
+    """Per-seed mean diagonal R² of ``method`` in the stored rung ``name`` (None if absent)."""
+    by_seed = diag_by_seed(records, name, method)
+    return None if by_seed is None else list(by_seed.values())
+
+
+def compare(a: list[float], b: list[float]) -> str:
+    """``"beats"``, ``"loses"`` or ``"ties"``: whether every value of ``a`` is above (below) every
+    value of ``b`` (see the module docstring)."""
+    if not a or not b:
+        raise ValueError("compare needs at least one value on each side")
+    if min(a) > max(b):
+        return "beats"
+    if max(a) < min(b):
+        return "loses"
+    return "ties"
+
+
+def effect(variant: Mapping[int, float], reference: Mapping[int, float]) -> tuple[float, bool] | None:
+    """(mean(variant) − mean(reference) over their common seeds, whether those seed ranges are
+    disjoint); None without a common seed. Arguments map seed -> diag."""
+    common = sorted(set(variant) & set(reference))
+    if not common:
+        return None
+    a, b = [variant[s] for s in common], [reference[s] for s in common]
+    return float(np.mean(a) - np.mean(b)), compare(a, b) != "ties"
+
+
+def _name(rung: str, domain: str, variant: str) -> str:
+    return f"ch3_ladder_{rung}_{domain}_{variant}"
+
+
+def _reference(rung: _ladder.Rung) -> str | None:
+    """The result name a rung's ACF effect is measured against (module docstring)."""
+    if rung.rung == "d":
+        return None if rung.protocol == "ours" else _name("d", rung.domain, "ours")
+    if rung.rung == "a":
+        return _name("d", rung.domain, "ours") if rung.protocol == "ours" else _name("a", rung.domain, "ours")
+    return _name("d", rung.domain, "ours")
+
+
+def ladder_rows(records: Records) -> list[dict[str, Any]]:
+    """One row per defined rung variant and method: per-seed diag, mean, effect vs its reference."""
+    rows = []
+    for name, rung in _ladder.ladder().items():
+        base = {"rung": rung.rung, "domain": rung.domain, "variant": rung.variant}
+        if records.get(name) is None:
+            rows.append({**base, "source": "not yet run"})
+            continue
+        reference = _reference(rung)
+        for method, _ in rung.methods:
+            values = diag_by_seed(records, name, method)
+            row = {**base, "method": method,
+                   "diag per seed": ", ".join(f"{v:.3f} (seed {s})" for s, v in values.items()),
+                   "mean diag": float(np.mean(list(values.values()))),
+                   "train s": records[name]["values"]["methods"][method]["train_s"],
+                   "source": f"stored ladder run ({len(values)} seeds, quick budget)"}
+            ref = diag_by_seed(records, reference, method)
+            change = None if ref is None else effect(values, ref)
+            if change is not None:
+                row["reference"] = reference.removeprefix("ch3_ladder_")
+                row["effect"] = change[0]
+            rows.append(row)
+    defined = {rung.rung for rung in _ladder.ladder().values()}
+    for rung in sorted(set(_ladder.RUNG_TITLES) - defined):
+        rows.append({"rung": rung, "variant": _ladder.RUNG_TITLES[rung],
+                     "source": "not yet run (no variant defined in actlib.experiments.ladder)"})
+    return rows
+
+
+def statistics_rows(records: Records) -> list[dict[str, Any]]:
+    """``b_j`` and marginals of the training data of each stored protocol (rungs a and d collect the
+    same data for a protocol; the first stored one is read)."""
+    rows, seen = [], set()
+    for name, rung in _ladder.ladder().items():
+        if rung.rung not in ("a", "d") or records.get(name) is None or (rung.domain, rung.protocol) in seen:
+            continue
+        seen.add((rung.domain, rung.protocol))
+        data = records[name]["values"]["data"]
+        row = {"domain": rung.domain, "protocol": rung.protocol}
+        row.update({f"b {f}": b for f, b in zip(data["factor_names"], data["b_cell_mean"], strict=True)})
+        row.update({f"P({k})": v for k, v in data["marginals"].items()})
+        rows.append({**row, "source": "stored ladder run (training data)"})
+    return rows
+
+
+def _fmt(values: list[float]) -> str:
+    return "/".join(f"{v:.3f}" for v in values)
+
+
+def _vs_markov(records: Records, name: str) -> str | None:
+    acf, markov = diag_seeds(records, name, "acf"), diag_seeds(records, name, "markov")
+    if acf is None or markov is None:
+        return None
+    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with"}[compare(acf, markov)]
+    return f"ACF {verb} Markov (diag {_fmt(acf)} against {_fmt(markov)})"
+
+
+def _shift(change: tuple[float, bool] | None, what: str) -> str:
+    if change is None:
+        return f"{what} cannot be measured (no common seed)"
+    return f"{what} by {change[0]:+.3f} ({'outside' if change[1] else 'within'} the seed spread)"
+
+
+def verdicts(records: Records) -> dict[str, str]:
+    """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
+    out: dict[str, str] = {}
+    for domain in ("taxi", "doorkey"):
+        ref = _ladder.REFERENCE_PROTOCOL[domain]
+        thesis = TABLE_3_2["acf"][domain]["diag"][0]
+        pixels = diag_by_seed(records, _name("d", domain, "ours"))
+        gap = None if pixels is None else thesis - float(np.mean(list(pixels.values())))
+
+        # Rung (a): does the objective identify the true factors without perception?
+        mixed = {p: _vs_markov(records, _name("a", domain, p)) for p in ("ours", ref)}
+        if mixed["ours"] is None:
+            out[f"ch03_ladder_a_{domain}"] = f"rung (a) on {domain} is not yet run"
+        else:
+            text = f"on {domain}'s true factors through the mixing, with our data {mixed['ours']}"
+            if mixed[ref] is not None:
+                text += f", and with the {ref} protocol's data {mixed[ref]}"
+            if pixels is not None:
+                change = effect(diag_by_seed(records, _name("a", domain, "ours")), pixels)
+                text += "; " + _shift(change, "removing perception moves ACF's diag")
+            out[f"ch03_ladder_a_{domain}"] = text
+
+        # Rung (d): the data protocol, with perception.
+        both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref)}
+        if both["ours"] is None or both[ref] is None:
+            out[f"ch03_ladder_d_{domain}"] = f"rung (d) on {domain} is not yet run in full"
+        else:
+            change = effect(diag_by_seed(records, _name("d", domain, ref)), pixels)
+            share = f" ({change[0] / gap:.0%} of the gap to the thesis)" if change and gap > 0 else ""
+            out[f"ch03_ladder_d_{domain}"] = (
+                f"on {domain}'s pixels, with our data {both['ours']}; with the {ref} protocol's data "
+                f"{both[ref]}; " + _shift(change, "the protocol moves ACF's diag") + share)
+
+        # Which single change closes the most of the gap?
+        if gap is None:
+            out[f"ch03_ladder_gap_{domain}"] = f"the {domain} gap cannot be measured yet (rung d not run)"
+            continue
+        changes = {}
+        for name, rung in _ladder.ladder().items():
+            reference = _reference(rung)
+            values = diag_by_seed(records, name)
+            if rung.domain != domain or rung.inputs != "pixels" or reference is None or values is None:
+                continue
+            ref_values = diag_by_seed(records, reference)
+            change = None if ref_values is None else effect(values, ref_values)
+            if change is not None:
+                changes[f"({rung.rung}) {rung.variant}"] = change
+        text = (f"our quick ACF on {domain} pixels averages {np.mean(list(pixels.values())):.3f} against "
+                f"the thesis's {thesis:.3f}, a gap of {gap:+.3f}")
+        if changes:
+            best = max(changes, key=lambda k: changes[k][0])
+            closes = "closes" if changes[best][0] >= gap else "does not close"
+            text += (f"; of the {len(changes)} single changes run on pixels, "
+                     + _shift(changes[best], f"{best} moves ACF the most,") + f", and {closes} it")
+        out[f"ch03_ladder_gap_{domain}"] = text
+    return out
