@@ -114,6 +114,13 @@ __all__ = [
     "DBNDenseDAG",
     "DBNTwoCycle",
     "ENV_CLASSES",
+    "GENERATORS",
+    "ReferenceDBNDomain",
+    "REFERENCE_DOMAINS",
+    "get_reference_domain",
+    "ReferenceToyDBN",
+    "check_generator",
+    "collect_domain",
 ]
 
 K = 4
@@ -407,3 +414,274 @@ ENV_CLASSES: dict[str, type[ToyDBN]] = {
     f"dbn_{cls.domain_name}": cls
     for cls in (DBNDiagonal, DBNLowerTriangular, DBNCoupledActions, DBNDenseDAG, DBNTwoCycle)
 }
+
+
+
+# -- The reference generator (opt-in) -------------------------------------------------------------
+#
+# The five domains rebuilt from the ingredients of Lachapelle et al.'s public generator
+# (docs/reference/toy_dbn_reference.md, sections 1.3-1.5). Nothing above changes: the environments
+# ``dbn_<name>`` and every stored result keep the current generator.
+
+#: The two generators of the toy domains: ``"current"`` (the environments above) and
+#: ``"reference"`` (:data:`REFERENCE_DOMAINS`, :class:`ReferenceToyDBN`).
+GENERATORS: tuple[str, ...] = ("current", "reference")
+
+REF_SIGMA = 0.01            # transition noise std (variance 1e-4), reference section 1.3
+REF_STEP = 0.5              # residual step size of the temporal mechanism, section 1.3
+REF_OBS_NOISE = 0.01        # observation noise std after standardisation, section 1.5
+REF_MIXING_DEPTH = 4        # matrices of the mixing MLP, section 1.5
+REF_EPISODE_LENGTH = 1      # one transition per i.i.d. start, section 1.3
+REF_CALIBRATION = 65_536    # transitions whose pooled observations fix the standardisation
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ReferenceDBNDomain:
+    """One toy domain of the reference generator (see :data:`REFERENCE_DOMAINS` for the process).
+
+    Attributes:
+        name: a key of :data:`REFERENCE_DOMAINS`.
+        G_z: ``int8 [K, K]`` temporal graph (unit diagonal: every factor is in its own sin sum).
+        G_a: ``int8 [K, d_a]`` action graph.
+        beta: ``float64 [K, d_a]`` action gains (0 off ``G_a``), drawn as in :class:`DBNDomain`.
+        seed: the per-domain seed of ``beta``, the mixing and its standardisation.
+        step, b, sigma, obs_noise: residual step, action scale, transition and observation noise std.
+    """
+
+    name: str
+    G_z: np.ndarray
+    G_a: np.ndarray
+    beta: np.ndarray
+    seed: int
+    step: float = REF_STEP
+    b: float = 0.5
+    sigma: float = REF_SIGMA
+    obs_noise: float = REF_OBS_NOISE
+
+    # The action layout (no-op, then +-u_l per unit) is the current generator's.
+    n_factors = DBNDomain.n_factors
+    n_units = DBNDomain.n_units
+    n_actions = DBNDomain.n_actions
+    factor_names = DBNDomain.factor_names
+    action_names = DBNDomain.action_names
+    action_effects = DBNDomain.action_effects
+
+    @property
+    def frequency(self) -> np.ndarray:
+        """``float64 [K]``: ``(i + 3) / pi``, the sin frequency of target factor ``i``."""
+        return (np.arange(self.n_factors) + 3.0) / np.pi
+
+    @property
+    def phase(self) -> np.ndarray:
+        """``float64 [K]``: the phase ``i`` of target factor ``i``."""
+        return np.arange(self.n_factors, dtype=np.float64)
+
+    def _argument(self, s):
+        """``[N, K_i, K_j]``: ``s_j (i + 3) / pi + i``."""
+        return s[:, None, :] * self.frequency[None, :, None] + self.phase[None, :, None]
+
+    def mean_next_state(self, s, a):
+        """``m_i(s, a) = s_i + step sum_j G_z[i,j] sin(s_j (i+3)/pi + i) + b sum_l beta_il u_l(a)``.
+
+        Args:
+            s: ``[N, K]`` states (numpy, or a jax array: then the result is one too, differentiable).
+            a: ``int [N]`` actions in ``[0, |A|)`` (or one integer for all rows).
+
+        Returns:
+            ``[N, K]``.
+        """
+        s, xp = _states(self, s, allow_jax=True)
+        u = self.action_effects[_actions(self, a, s.shape[0])]
+        drift = (xp.sin(self._argument(s)) * self.G_z[None]).sum(-1)
+        return s + self.step * drift + self.b * (u @ self.beta.T)
+
+    def true_cross_hessian(self, s) -> np.ndarray:
+        """``float64 [N, K, K]``: ``d^2 log T / ds'_i ds_j = (dm_i/ds_j) / sigma^2`` with
+        ``dm_i/ds_j = [i = j] + step G_z[i,j] (i+3)/pi cos(s_j (i+3)/pi + i)`` (support ``G_z``)."""
+        s, _ = _states(self, s)
+        slope = self.G_z[None] * self.frequency[None, :, None] * np.cos(self._argument(s.astype(np.float64)))
+        return (np.eye(self.n_factors)[None] + self.step * slope) / self.sigma**2
+
+    def true_score_difference(self, s) -> np.ndarray:
+        """``float64 [N, |A| - 1, K]``: ``b (beta u(a)) / sigma^2`` for ``a = 1..|A|-1``, as in
+        :func:`true_score_difference` (the action mechanism is the current generator's)."""
+        s, _ = _states(self, s)
+        delta = self.b * (self.action_effects[1:] @ self.beta.T) / self.sigma**2
+        return np.broadcast_to(delta, (s.shape[0], *delta.shape)).copy()
+
+    @functools.cached_property
+    def mixing(self) -> MLPMixing:
+        """``random_mlp_mixing(seed, K, 16, depth=4)``: four orthonormal layers, three leaky ReLUs."""
+        return random_mlp_mixing(self.seed, self.n_factors, OBS_DIM, depth=REF_MIXING_DEPTH)
+
+    @functools.cached_property
+    def standardisation(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean, std)``, ``float64 [16]`` each: per-feature statistics of the noise-free mixed
+        observations, pooled over ``s`` and ``s'`` of :data:`REF_CALIBRATION` transitions
+        (i.i.d. ``N(0, I)`` starts, uniform actions, one step) drawn with the domain's seed.
+
+        The reference standardises with its dataset's own statistics; fixed statistics keep the
+        observation function the same for every dataset drawn from the domain.
+        """
+        rng = np.random.default_rng(self.seed)
+        s = rng.standard_normal((REF_CALIBRATION, self.n_factors))
+        a = rng.integers(0, self.n_actions, REF_CALIBRATION)
+        s_next = self.mean_next_state(s, a) + self.sigma * rng.standard_normal(s.shape)
+        x = self.mixing(np.concatenate([s, s_next]))
+        return x.mean(0), x.std(0)
+
+    def observe_clean(self, s) -> np.ndarray:
+        """``float64 [N, 16]``: the standardised mixing ``(g(s) - mean) / std`` (no noise), a bijection
+        onto its image (:meth:`invert`)."""
+        s, _ = _states(self, s)
+        mean, std = self.standardisation
+        return (self.mixing(s.astype(np.float64)) - mean) / std
+
+    def invert(self, x) -> np.ndarray:
+        """``float64 [N, K]``: ``s`` from noise-free observations ``x = observe_clean(s)``."""
+        mean, std = self.standardisation
+        return self.mixing.invert(np.asarray(x, np.float64) * std + mean)
+
+    def replace(self, **changes: Any) -> ReferenceDBNDomain:
+        """A copy with some of ``step``, ``b``, ``sigma``, ``obs_noise`` changed; graphs and gains kept."""
+        unknown = sorted(set(changes) - {"step", "b", "sigma", "obs_noise"})
+        if unknown:
+            raise TypeError(f"ReferenceDBNDomain.replace got unknown parameters {unknown}; "
+                            "expected step, b, sigma or obs_noise")
+        changes = {key: non_negative(key, value) for key, value in changes.items()}
+        if changes.get("sigma", self.sigma) <= 0:
+            raise ValueError("sigma must be > 0 (the transition density needs noise)")
+        return dataclasses.replace(self, **changes)
+
+
+def _reference_graphs() -> dict[str, ReferenceDBNDomain]:
+    eye = np.eye(K, dtype=np.int8)
+    tril = np.tril(np.ones((K, K), np.int8))
+    pairs = np.kron(np.eye(K // 2, dtype=np.int8), np.ones((2, 2), np.int8))
+    coupled_z = eye.copy()
+    coupled_z[1, 0] = coupled_z[3, 2] = 1
+    coupled_a = np.array([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    graphs = {  # name: (G_z, G_a, same-sign unit); seeds and gains as in the current generator
+        "diagonal": (eye, eye, None),
+        "lower_triangular": (tril, eye, None),
+        "coupled_actions": (coupled_z, coupled_a, 0),
+        "dense_dag": (tril.T.copy(), eye, None),
+        "two_cycle": (pairs, eye, None),
+    }
+    domains = {}
+    for name, (G_z, G_a, same_sign) in graphs.items():
+        current = _build(name, G_z, G_a, DBN_DOMAINS[name].seed, same_sign_unit=same_sign)
+        G = np.array(G_z, np.int8)
+        G.setflags(write=False)
+        domains[name] = ReferenceDBNDomain(name, G, current.G_a, current.beta, current.seed)
+    return domains
+
+
+#: The five domains of the reference generator, by the names of :data:`DBN_DOMAINS`.
+#:
+#: Process (Lachapelle et al.'s temporal family, docs/reference/toy_dbn_reference.md §1.3-1.5):
+#: ``s ~ N(0, I_K)`` i.i.d. for every transition (episodes of :data:`REF_EPISODE_LENGTH` = 1 step),
+#: ``s' = s + 0.5 sum_j G_z[i,j] sin(s_j (i+3)/pi + i) + b beta u(a) + 0.01 eps``
+#: (persistence 1, unit weights, the target index sets frequency and phase), and
+#: ``x = (g(s) - mean) / std + 0.01 eps_x`` with ``g`` a four-layer orthonormal leaky-ReLU MLP
+#: ``4 -> 16`` and per-feature standardisation (:attr:`ReferenceDBNDomain.standardisation`).
+#: What is kept from the thesis and the current generator, because the reference has no such
+#: setting: discrete actions with a no-op and ``+-`` per unit, each unit shifting the factors of its
+#: ``G_a`` column by ``b beta_il`` (``b = 0.5``, the same gains and seeds 401-405), ``K = 4`` and 16
+#: observed features. Graphs:
+#:
+#: * ``diagonal``: ``G_z = I`` (each factor only in its own sin term), ``G_a = I``;
+#: * ``lower_triangular``: ``G_z = tril(ones)``, the reference's default temporal graph;
+#: * ``dense_dag``: the densest DAG on four factors is ``tril(ones)`` up to an order of the factors,
+#:   so it coincides with ``lower_triangular``; our choice is the reversed order ``triu(ones)``
+#:   (every later factor is a parent of every earlier one). The two domains are the same shape,
+#:   relabelled, with their own gains and mixing;
+#: * ``two_cycle``: the reference's ``graph_temporal_3_easy`` at K = 4: both pairs
+#:   ``(s0, s1)`` and ``(s2, s3)`` are mutual 2-cycles;
+#: * ``coupled_actions``: action unit 0 moves ``s0`` and ``s1`` together (the pair pattern of
+#:   ``graph_action_3_easy``), units 1 and 2 move ``s2`` and ``s3``; ``G_z`` = ``I`` +
+#:   ``s0 -> s1`` + ``s2 -> s3`` as in the current generator (the reference never combines actions
+#:   and time, and the thesis breaks the tie with a temporal edge).
+REFERENCE_DOMAINS: dict[str, ReferenceDBNDomain] = _reference_graphs()
+
+
+def get_reference_domain(domain: str | ReferenceDBNDomain) -> ReferenceDBNDomain:
+    """The :class:`ReferenceDBNDomain` named ``domain`` (or ``dbn_<domain>``); KeyError naming the
+    argument if unknown."""
+    if isinstance(domain, ReferenceDBNDomain):
+        return domain
+    key = domain.removeprefix("dbn_") if isinstance(domain, str) else domain
+    try:
+        return REFERENCE_DOMAINS[key]
+    except (KeyError, TypeError):
+        raise KeyError(f"domain: unknown toy DBN domain {domain!r}; known domains: "
+                       f"{', '.join(REFERENCE_DOMAINS)}") from None
+
+
+class ReferenceToyDBN(ToyDBN):
+    """A domain of the reference generator as a Gymnasium environment (:data:`REFERENCE_DOMAINS`).
+
+    Args:
+        domain: a name of :data:`REFERENCE_DOMAINS` (``"diagonal"`` or ``"dbn_diagonal"``) or a
+            :class:`ReferenceDBNDomain`.
+        max_steps: episode length, default :data:`REF_EPISODE_LENGTH` = 1 (the reference's single
+            transitions). Longer episodes are allowed but with persistence 1 the state drifts away
+            from ``N(0, I)`` and the factors become dependent.
+        render_mode: ``None`` or ``"rgb_array"``.
+        step, b, sigma, obs_noise: override the domain's parameters.
+    """
+
+    def __init__(self, domain: str | ReferenceDBNDomain, *, max_steps: int = REF_EPISODE_LENGTH,
+                 render_mode: str | None = None, step: float | None = None, b: float | None = None,
+                 sigma: float | None = None, obs_noise: float | None = None):
+        self.domain = get_reference_domain(domain)
+        changes = {k: v for k, v in (("step", step), ("b", b), ("sigma", sigma), ("obs_noise", obs_noise))
+                   if v is not None}
+        if changes:
+            self.domain = self.domain.replace(**changes)
+        self.factor_names, self.action_names = self.domain.factor_names, self.domain.action_names
+        BatchEnv.__init__(self, max_steps=positive_int("max_steps", max_steps), render_mode=render_mode)
+        big = np.finfo(np.float32).max
+        self.observation_space = gym.spaces.Box(-big, big, (OBS_DIM,), np.float32)
+
+    def batch_reset(self, rng, n):
+        return {"s": rng.standard_normal((positive_int("n", n), self.n_factors))}
+
+    def batch_step(self, rng, st, actions):
+        m = self.domain.mean_next_state(st["s"], actions)
+        s = m + self.domain.sigma * rng.standard_normal(m.shape)
+        n = len(s)
+        return {"s": s}, np.zeros(n, np.float32), np.zeros(n, bool)
+
+    def batch_observe(self, rng, st):
+        x = self.domain.observe_clean(st["s"])
+        return (x + self.domain.obs_noise * rng.standard_normal(x.shape)).astype(np.float32)
+
+
+def check_generator(generator: str) -> str:
+    """``generator`` if it is one of :data:`GENERATORS`; ValueError naming the argument otherwise."""
+    if generator not in GENERATORS:
+        raise ValueError(f"generator must be one of {GENERATORS}; got {generator!r}")
+    return generator
+
+
+def collect_domain(domain: str, n_transitions: int, *, seed: int, generator: str = "current",
+                   episode_length: int | None = None):
+    """Transitions of toy domain ``domain`` (``"dbn_<name>"`` or ``"<name>"``) from ``generator``.
+
+    ``"current"`` is exactly :func:`actlib.envs.collect` of ``dbn_<name>`` (50-step episodes);
+    ``"reference"`` collects :class:`ReferenceToyDBN` with ``episode_length`` (default 1: each
+    transition from its own ``N(0, I)`` start). Uniform random actions either way.
+
+    Returns:
+        :class:`actlib.data.Transitions` (``obs`` ``float32 [N, 16]``, ``state`` ``float32 [N, 4]``).
+    """
+    from actlib.envs.collect import collect
+
+    name = domain.removeprefix("dbn_") if isinstance(domain, str) else domain
+    if check_generator(generator) == "current":
+        get_domain(name)
+        return collect(f"dbn_{name}", n_transitions, seed=seed, episode_length=episode_length)
+    env = ReferenceToyDBN(name)
+    return collect(env, n_transitions, seed=seed,
+                   episode_length=REF_EPISODE_LENGTH if episode_length is None else episode_length)

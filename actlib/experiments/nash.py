@@ -29,11 +29,15 @@ import numpy as np
 from actlib.config import Mode, by_mode, check_mode
 from actlib.data import config_hash
 from actlib.experiments.factorization import (
+    METHODS,
+    TOY_DBN_DOMAINS,
     FactorizationCell,
+    TrainedCell,
     make_cell,
     score_latents,
     summarise,
     train_cell,
+    training_execution,
 )
 
 __all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell"]
@@ -63,6 +67,11 @@ class NashCell:
             (quick mode) it reached corrected d̄ 0.756 for Nash A+T in 10 s of adapter training,
             while two coupling layers of width 32 reached 0.479 in 55 s.
         n_signal: training transitions at which the frozen signals are computed.
+        generator: which generator of the toy DBN domains makes the data
+            (:data:`actlib.envs.toy_dbn.GENERATORS`). The default ``"current"`` is the environment
+            ``dbn_<name>`` and keeps the cell's config (and hash) as it was before the option existed;
+            ``"reference"`` collects :class:`actlib.envs.toy_dbn.ReferenceToyDBN` instead (toy
+            domains only) and enters the config.
     """
 
     pretrain: FactorizationCell
@@ -73,10 +82,17 @@ class NashCell:
     adapter_layers: int = 0
     adapter_hidden: int = 64
     n_signal: int = 8_192
+    generator: str = "current"
 
     def __post_init__(self):
         if self.pretrain.method != "acf":
             raise ValueError(f"Nash-ACF pretrains with ACF; got a {self.pretrain.method!r} cell")
+        from actlib.envs.toy_dbn import check_generator
+
+        check_generator(self.generator)
+        if self.generator != "current" and self.pretrain.domain not in TOY_DBN_DOMAINS:
+            raise ValueError(f"generator {self.generator!r} exists for the toy DBN domains only; "
+                             f"got domain {self.pretrain.domain!r}")
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown or not self.variants:
             raise KeyError(f"unknown or missing variants {unknown}; known: {sorted(VARIANTS)}")
@@ -93,13 +109,16 @@ class NashCell:
 
     @property
     def name(self) -> str:
-        """Result name: ``ch4_<domain>_nash``."""
-        return f"ch4_{self.domain}_nash"
+        """Result name: ``ch4_<domain>_nash`` (``ch4_<domain>_nash_<generator>`` off the current generator)."""
+        suffix = "" if self.generator == "current" else f"_{self.generator}"
+        return f"ch4_{self.domain}_nash{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["pretrain"] = self.pretrain.as_config()
         config["variants"] = list(self.variants)
+        if self.generator == "current":  # cells of the current generator keep their old hashes
+            del config["generator"]
         return config
 
     @property
@@ -125,6 +144,35 @@ def make_nash_cell(domain: str, *, mode: Mode | None = None, variants: Sequence[
     return NashCell(pretrain=pretrain, **budget)
 
 
+def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
+    """Phase 1: :func:`~actlib.experiments.factorization.train_cell` on the current generator; on
+    another, the same steps (data, method, ``fit``, subset of ``n_signal`` training transitions) with
+    the data of :func:`actlib.envs.toy_dbn.collect_domain`."""
+    if cell.generator == "current":
+        return train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
+    from actlib.envs.toy_dbn import collect_domain
+    from actlib.methods.acf import observation_mean
+    from actlib.train import fit
+
+    pretrain = cell.pretrain
+    start = time.perf_counter()
+    train = collect_domain(pretrain.domain, pretrain.n_train, seed=pretrain.data_seed, generator=cell.generator)
+    evaluation = collect_domain(pretrain.domain, pretrain.n_eval, seed=pretrain.data_seed + 1,
+                                generator=cell.generator)
+    n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
+    collect_s = time.perf_counter() - start
+    method = METHODS[pretrain.method](TOY_DBN_DOMAINS[pretrain.domain], n_actions, train.obs.shape[1:],
+                                      input_mean=observation_mean(train.obs), **dict(pretrain.method_config))
+    data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
+    execution = training_execution(method, train.obs.shape[1:])
+    result = fit(method.loss, method.init, data, steps=pretrain.steps, batch_size=pretrain.batch_size,
+                 seeds=pretrain.seeds, learning_rate=pretrain.learning_rate, progress=progress,
+                 desc=f"{pretrain.method} on {pretrain.domain} ({cell.generator} generator)", **execution)
+    chosen = np.random.default_rng(pretrain.data_seed).permutation(len(train))[:cell.n_signal]
+    return TrainedCell(pretrain, method, result.params, evaluation, result.losses, collect_s,
+                       result.wall_time_s, train.take(np.sort(chosen)), result.resumed_from, execution)
+
+
 def _summaries(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {"per_seed": rows, "summary": summarise([r["corrected"] for r in rows], keys=_SUMMARY_KEYS)}
 
@@ -137,7 +185,7 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
     from actlib.metrics import baseline_r2
     from actlib.train import fit
 
-    trained = train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
+    trained = _pretrain(cell, progress=progress)
     states = trained.evaluation.state
     baseline = baseline_r2(states, seed=cell.pretrain.data_seed)
     subset = trained.train_subset
@@ -192,6 +240,7 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
     timing["total"] = sum(timing.values())
     return {
         "domain": cell.domain,
+        **({} if cell.generator == "current" else {"generator": cell.generator}),
         "baseline_r2": [float(b) for b in baseline],
         "acf": _summaries(before_rows),
         "variants": {v: _summaries(rows) for v, rows in after_rows.items()},
