@@ -42,9 +42,12 @@ chapters: notebooks
 	$(BIN)/python -m pytest build/notebooks --nbmake --nbmake-timeout=900 --junitxml=build/chapters.xml; \
 	status=$$?; $(BIN)/python tools/chapter_times.py build/chapters.xml; exit $$status
 
-## Open the chapters interactively (jupytext opens chapters/*.md as notebooks).
+## Open the chapters interactively: chapters/*.md open as notebooks (jupytext, tools/lab/overrides.json)
+## with MyST rendered (jupyterlab-myst). As root (containers), Jupyter needs --allow-root.
+LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings
 lab: install
-	$(BIN)/jupyter lab chapters/
+	mkdir -p $(LAB_SETTINGS) && cp tools/lab/overrides.json $(LAB_SETTINGS)/overrides.json
+	$(BIN)/jupyter lab chapters/ $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 bench: install
 	$(BIN)/python -m actlib.bench
