@@ -166,3 +166,49 @@ def test_signals_reject_mismatched_shapes():
         sparsity_signals(gaussian_energy, None, np.zeros((4, 3)), np.zeros(4, int), np.zeros((5, 3)), n_actions=A)
     with pytest.raises(ValueError, match="actions"):
         sparsity_signals(gaussian_energy, None, np.zeros((4, 3)), np.zeros(4), np.zeros((4, 3)), n_actions=A)
+
+
+def test_factor_disagreement_option():
+    default = NashACFConfig(n_factors=4, n_actions=9)
+    assert default.disagreement == (8.0, 4.0)
+    assert NashACFConfig(n_factors=4, n_actions=9, factor_disagreement="K-1").disagreement == (8.0, 3.0)
+    with pytest.raises(ValueError, match="factor_disagreement"):
+        NashACFConfig(n_factors=4, n_actions=9, factor_disagreement="K-2")
+    dense = {"action": jnp.full(4, 8.0), "row": jnp.full(4, 4.0), "col": jnp.full(4, 4.0)}
+    # a full row is outside the K-1 bargaining set: clipped at 0, the objective stays finite
+    value = bargaining_objective(dense, disagreement=(8.0, 3.0), clip=True, log_eps=1e-3)
+    assert np.isclose(float(value), 12 * np.log(1e-3))
+    assert not np.isfinite(float(bargaining_objective(dense, disagreement=(8.0, 3.0), log_eps=1e-3)))
+
+
+def test_nash_cell_factor_disagreement_keeps_default_hashes():
+    from actlib.experiments.nash import make_nash_cell
+
+    default = make_nash_cell("dbn_diagonal", mode="quick")
+    assert "factor_disagreement" not in default.as_config()
+    option = make_nash_cell("dbn_diagonal", mode="quick", factor_disagreement="K-1")
+    assert option.as_config()["factor_disagreement"] == "K-1" and option.config_hash != default.config_hash
+    with pytest.raises(ValueError, match="factor_disagreement"):
+        make_nash_cell("dbn_diagonal", mode="quick", factor_disagreement="K+1")
+
+
+@pytest.mark.parametrize("layers", [0, 2])
+def test_bijective_adapter_jacobians_and_inverse(layers):
+    # the coupling adapter (layers > 0) is the bijective nonlinear map of Algorithm 2 line 9; 0 is the linear ablation
+    method = nash_acf(NashACFConfig(n_factors=4, n_actions=9, adapter_layers=layers, adapter_hidden=8))
+    phi = method.init(jax.random.key(0))
+    phi = jax.tree_util.tree_map(lambda x: x + 0.2 * jax.random.normal(jax.random.key(3), x.shape), phi)
+    z = jax.random.normal(jax.random.key(1), (6, 4))
+    jac = method.jacobian(phi, z)
+    assert jac.shape == (6, 4, 4)
+    assert np.all(np.abs(np.linalg.det(np.asarray(jac))) > 0)
+    mapped = method.adapt(phi, z)
+    np.testing.assert_allclose(method.adapter.apply(phi, mapped, method=CouplingAdapter.inverse), z, atol=1e-4)
+    if layers:  # nonlinear: the Jacobian changes with z
+        assert np.abs(np.asarray(jac[0] - jac[1])).max() > 1e-4
+    signals = {"z": z, "z_next": z + 0.1, "cross_hessian": jnp.ones((6, 4, 4)), "score_difference": jnp.ones((6, 8, 4))}
+    for kind in ("K", "K-1"):
+        config = NashACFConfig(n_factors=4, n_actions=9, adapter_layers=layers, adapter_hidden=8,
+                               factor_disagreement=kind)
+        loss, _ = nash_acf(config).loss(phi, signals, None)
+        assert np.isfinite(float(loss))

@@ -72,6 +72,8 @@ class NashCell:
             ``dbn_<name>`` and keeps the cell's config (and hash) as it was before the option existed;
             ``"reference"`` collects :class:`actlib.envs.toy_dbn.ReferenceToyDBN` instead (toy
             domains only) and enters the config.
+        factor_disagreement: the factor players' ``d_f`` (:data:`actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`);
+            the default ``"K"`` keeps the config (and hash) as before the option existed.
     """
 
     pretrain: FactorizationCell
@@ -83,13 +85,18 @@ class NashCell:
     adapter_hidden: int = 64
     n_signal: int = 8_192
     generator: str = "current"
+    factor_disagreement: str = "K"
 
     def __post_init__(self):
         if self.pretrain.method != "acf":
             raise ValueError(f"Nash-ACF pretrains with ACF; got a {self.pretrain.method!r} cell")
         from actlib.envs.toy_dbn import check_generator
+        from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
         check_generator(self.generator)
+        if self.factor_disagreement not in FACTOR_DISAGREEMENTS:
+            raise ValueError(f"factor_disagreement must be one of {FACTOR_DISAGREEMENTS}; got "
+                             f"{self.factor_disagreement!r}")
         if self.generator != "current" and self.pretrain.domain not in TOY_DBN_DOMAINS:
             raise ValueError(f"generator {self.generator!r} exists for the toy DBN domains only; "
                              f"got domain {self.pretrain.domain!r}")
@@ -117,8 +124,9 @@ class NashCell:
         config = dataclasses.asdict(self)
         config["pretrain"] = self.pretrain.as_config()
         config["variants"] = list(self.variants)
-        if self.generator == "current":  # cells of the current generator keep their old hashes
-            del config["generator"]
+        for key, default in (("generator", "current"), ("factor_disagreement", "K")):
+            if config[key] == default:  # cells with the defaults keep the hashes they had before the option
+                del config[key]
         return config
 
     @property
@@ -217,7 +225,8 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
             objective, players = VARIANTS[variant]
             method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
                                             adapter_layers=cell.adapter_layers,
-                                            adapter_hidden=cell.adapter_hidden))
+                                            adapter_hidden=cell.adapter_hidden,
+                                            factor_disagreement=cell.factor_disagreement))
             if utilities_before is None:
                 utilities_before = method.utilities(method.init(jax.random.key(0)), signals)
             start = time.perf_counter()

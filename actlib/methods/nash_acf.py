@@ -21,7 +21,10 @@ and the adapter maximises the Nash log-sum of Eq. 4.31,
     L_nash = Σ_i log(d_a − ℓ_action^i) + Σ_i log(d_f − ℓ_row^i) + Σ_i log(d_f − ℓ_col^i),
 
 with disagreement points at the maximally dense values, ``d_a = |A| − 1`` (a factor that every
-action moves alike) and ``d_f = K`` (a full row/column). ``M`` never exceeds its vector length, so
+action moves alike) and ``d_f = K`` (a full row/column). ``factor_disagreement="K-1"`` sets
+``d_f = K − 1``, the value Algorithm 2 and §4.4 state; a row or column denser than that is outside
+the bargaining set, and its gain is clipped at 0 (the player's term is then ``log(log_eps)``, with
+no gradient, until the other players' moves bring it back inside). ``M`` never exceeds its vector length, so
 every term is defined; ``log_eps`` is added inside each log so the objective stays finite (and
 its gradient bounded by ``1 / log_eps``) at the disagreement point itself.
 
@@ -51,13 +54,15 @@ from actlib.methods._config import check_config_numbers
 from actlib.nn import CouplingAdapter
 from actlib.theory.hoyer import hoyer_measure
 
-__all__ = ["PLAYERS", "OBJECTIVES", "NashACFConfig", "NashACF", "SparsitySignals", "nash_acf",
+__all__ = ["PLAYERS", "OBJECTIVES", "FACTOR_DISAGREEMENTS", "NashACFConfig", "NashACF", "SparsitySignals", "nash_acf",
            "sparsity_signals", "pull_back", "player_utilities", "bargaining_objective"]
 
 #: Player sets of the ablations of Tables 4.1-4.2.
 PLAYERS: tuple[str, ...] = ("action+temporal", "action", "temporal")
 #: How the players' utilities are combined: Nash log-sum (Eq. 4.31) or an unweighted sum.
 OBJECTIVES: tuple[str, ...] = ("nash", "weighted_sum")
+#: The factor players' disagreement point ``d_f``: ``"K"`` (a full row) or ``"K-1"`` (Algorithm 2, §4.4).
+FACTOR_DISAGREEMENTS: tuple[str, ...] = ("K", "K-1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +77,7 @@ class NashACFConfig:
         adapter_layers, adapter_hidden: coupling layers and conditioner width of the adapter
             (0: the invertible linear adapter alone, the measured best on the toy DBN domains).
         log_eps: added inside each log of Eq. 4.31 (guard at the disagreement point).
+        factor_disagreement: ``"K"`` (default, ``d_f = K``) or ``"K-1"`` (``d_f = K − 1``, §4.4).
         hoyer_eps: added to ``||v||²`` in the Hoyer measure (``M(0) = 0``).
     """
 
@@ -84,6 +90,7 @@ class NashACFConfig:
     adapter_hidden: int = 64
     log_eps: float = 1e-3
     hoyer_eps: float = 1e-12
+    factor_disagreement: str = "K"
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('adapter_hidden',))
@@ -100,13 +107,17 @@ class NashACFConfig:
         if self.adapter_layers < 0 or self.adapter_hidden < 1:
             raise ValueError(f"adapter_layers must be >= 0 and adapter_hidden >= 1; got "
                              f"{self.adapter_layers}, {self.adapter_hidden}")
+        if self.factor_disagreement not in FACTOR_DISAGREEMENTS:
+            raise ValueError(f"factor_disagreement must be one of {FACTOR_DISAGREEMENTS}; got "
+                             f"{self.factor_disagreement!r}")
         if self.log_eps <= 0 or self.hoyer_eps <= 0:
             raise ValueError(f"log_eps and hoyer_eps must be > 0; got {self.log_eps}, {self.hoyer_eps}")
 
     @property
     def disagreement(self) -> tuple[float, float]:
-        """``(d_a, d_f) = (|A| − 1, K)``: the utilities' maximally dense values."""
-        return float(self.n_actions - 1), float(self.n_factors)
+        """``(d_a, d_f) = (|A| − 1, K)``, or ``(|A| − 1, K − 1)`` with ``factor_disagreement="K-1"``."""
+        d_factor = self.n_factors - (self.factor_disagreement == "K-1")
+        return float(self.n_actions - 1), float(d_factor)
 
 
 class SparsitySignals(NamedTuple):
@@ -201,7 +212,7 @@ def player_utilities(hessian, delta, *, eps: float = 1e-12) -> dict[str, jax.Arr
 
 
 def bargaining_objective(utilities, *, disagreement: tuple[float, float], players: str = "action+temporal",
-                         objective: str = "nash", log_eps: float = 1e-3):
+                         objective: str = "nash", log_eps: float = 1e-3, clip: bool = False):
     """The scalar the adapter maximises: Eq. 4.31 (``"nash"``) or the unweighted sum.
 
     Args:
@@ -209,6 +220,7 @@ def bargaining_objective(utilities, *, disagreement: tuple[float, float], player
         disagreement: ``(d_a, d_f)``.
         players: one of :data:`PLAYERS`; objective: one of :data:`OBJECTIVES`.
         log_eps: guard inside each log.
+        clip: clip every gain ``d − ℓ`` at 0 first (needed when ``d_f < K``: a denser row's gain is negative).
     """
     if players not in PLAYERS:
         raise ValueError(f"unknown players {players!r}; expected one of {PLAYERS}")
@@ -221,6 +233,8 @@ def bargaining_objective(utilities, *, disagreement: tuple[float, float], player
     if players in ("action+temporal", "temporal"):
         gains += [d_factor - utilities["row"], d_factor - utilities["col"]]
     gains = jnp.concatenate(gains)
+    if clip:
+        gains = jnp.maximum(gains, 0.0)
     if objective == "nash":
         return jnp.log(gains + log_eps).sum()
     return gains.sum()
@@ -271,7 +285,8 @@ def nash_acf(config: NashACFConfig) -> NashACF:
         del key  # the adapter phase is deterministic given the minibatch
         values = utilities(phi, batch)
         value = bargaining_objective(values, disagreement=config.disagreement, players=config.players,
-                                     objective=config.objective, log_eps=config.log_eps)
+                                     objective=config.objective, log_eps=config.log_eps,
+                                     clip=config.factor_disagreement != "K")
         aux = {f"ell_{name}": v.mean() for name, v in values.items()}
         return -value, aux
 
