@@ -136,9 +136,12 @@ def test_a_tiny_rung_runs_end_to_end(tmp_path, monkeypatch):
 
 
 def _record(acf, markov=None, b=(0.5,) * 6):
-    methods = {"acf": {"per_seed": [{"seed": s, "diag": v} for s, v in enumerate(acf)], "train_s": 1.0}}
+    def seeds(values):
+        return [{"seed": s, "diag": v, "r2_aligned": np.eye(6).tolist()} for s, v in enumerate(values)]
+
+    methods = {"acf": {"per_seed": seeds(acf), "train_s": 1.0}}
     if markov is not None:
-        methods["markov"] = {"per_seed": [{"seed": s, "diag": v} for s, v in enumerate(markov)], "train_s": 1.0}
+        methods["markov"] = {"per_seed": seeds(markov), "train_s": 1.0}
     return {"values": {"methods": methods, "data": {"factor_names": list(make("taxi").factor_names),
                                                      "b_cell_mean": list(b), "marginals": {"riding": 0.25}}}}
 
@@ -156,7 +159,7 @@ def test_report_compares_seed_ranges_and_says_what_is_missing():
         report.compare([], [0.1])
 
     empty = {name: None for name in ladder.ladder()}
-    assert all("not yet run" in sentence or "cannot be measured" in sentence
+    assert all("not yet run" in sentence or "cannot be" in sentence
                for sentence in report.verdicts(empty).values())
     assert all(row["source"].startswith("not yet run") for row in report.ladder_rows(empty))
 
@@ -171,3 +174,17 @@ def test_report_compares_seed_ranges_and_says_what_is_missing():
     assert rows[("d", "visgrid", "acf")]["effect"] == pytest.approx(0.2)
     assert rows[("c", "all_negatives", "acf")]["effect"] == pytest.approx(0.05)
     assert [r["protocol"] for r in report.statistics_rows(records)] == ["ours", "visgrid"]
+
+
+def test_report_lists_the_factors_recovered_in_every_seed():
+    from actlib.experiments import ladder_report as report
+
+    record = _record([0.5, 0.5])
+    names = record["values"]["data"]["factor_names"]
+    good, bad = np.eye(6), np.eye(6)
+    bad[1, 1] = report.RECOVERED_R2 / 2  # taxi_y is lost in one seed
+    for row, matrix in zip(record["values"]["methods"]["acf"]["per_seed"], (good, bad), strict=True):
+        row["r2_aligned"] = matrix.tolist()
+    found = report.recovered({"x": record}, "x")
+    assert found == [n for n in names if n != "taxi_y"]
+    assert report.recovered({"x": record}, "x", "markov") is None

@@ -12,6 +12,8 @@ Verdict rules, stated once so that every sentence of the chapter follows them:
   ours; for rung (a), our data through the mixing against our pixels (and the reference protocol
   through the mixing against ours); for rungs (b), (c), (e), the variant against rung (d) on our
   protocol. It is *clear* when the two seed ranges do not overlap.
+* A factor is *recovered* in a run when its aligned R² (the diagonal entry after Hungarian
+  alignment) is above :data:`RECOVERED_R2` in every seed.
 * The *gap* of a domain is the thesis's ACF mean diagonal (Table 3.2) minus ours on pixels at the
   quick budget (rung d, our protocol); a change's share of the gap is effect / gap.
 """
@@ -31,6 +33,8 @@ __all__ = ["load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "sta
 Records = Mapping[str, dict[str, Any] | None]
 
 
+#: Aligned R² above which a factor counts as recovered: its latent explains most of its variance.
+RECOVERED_R2 = 0.5
 #: Seed sets a rung may be stored with, in order of preference (two seeds, else one).
 SEED_SETS = ((0, 1), (0,))
 
@@ -140,6 +144,17 @@ def statistics_rows(records: Records) -> list[dict[str, Any]]:
     return rows
 
 
+def recovered(records: Records, name: str, method: str = "acf") -> list[str] | None:
+    """Factor names whose aligned R² exceeds :data:`RECOVERED_R2` in every seed of ``name``."""
+    record = records.get(name)
+    if record is None or method not in record["values"]["methods"]:
+        return None
+    diagonals = np.array([np.diag(np.asarray(row["r2_aligned"]))
+                          for row in record["values"]["methods"][method]["per_seed"]])
+    names = record["values"]["data"]["factor_names"]
+    return [f for f, ok in zip(names, np.all(diagonals > RECOVERED_R2, axis=0), strict=True) if ok]
+
+
 def _fmt(values: list[float]) -> str:
     return "/".join(f"{v:.3f}" for v in values)
 
@@ -179,6 +194,17 @@ def verdicts(records: Records) -> dict[str, str]:
                 change = effect(diag_by_seed(records, _name("a", domain, "ours")), pixels)
                 text += "; " + _shift(change, "removing perception moves ACF's diag")
             out[f"ch03_ladder_a_{domain}"] = text
+
+        # Which factors does ACF recover, with and without perception, on our data?
+        found = {inputs: recovered(records, _name(rung, domain, "ours")) for rung, inputs in
+                 (("a", "the mixed factors"), ("d", "pixels"))}
+        said = [f"from {inputs} it recovers {', '.join(f) or 'none'}" for inputs, f in found.items() if f is not None]
+        markov_found = recovered(records, _name("a", domain, "ours"), "markov")
+        if markov_found is not None:
+            said.append(f"Markov from the mixed factors recovers {', '.join(markov_found) or 'none'}")
+        out[f"ch03_ladder_factors_{domain}"] = (
+            f"on our {domain} data (aligned R² above {RECOVERED_R2} in every seed), " + "; ".join(said)
+            if said else f"the recovered {domain} factors cannot be listed yet (rungs a and d not run)")
 
         # Rung (d): the data protocol, with perception.
         both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref)}
