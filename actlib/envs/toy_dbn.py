@@ -77,6 +77,15 @@ observation noise, so :meth:`actlib.data.MLPMixing.invert` recovers ``s`` from `
 largest finite float32 (the state has no hard bound, so neither has ``x``).
 ``render()`` draws the four factors as bars (a picture for figures, not an observation).
 
+The reference generator (opt-in, :data:`GENERATORS`): :data:`REFERENCE_DOMAINS` rebuilds the five
+domains from the ingredients of Lachapelle et al.'s public generator
+(``docs/reference/toy_dbn_reference.md``): i.i.d. ``N(0, I)`` starts with one transition each, noise
+0.01, persistence 1 plus ``0.5 sum_j G_z[i,j] sin(s_j (i+3)/pi + i)``, the reference's graph shapes,
+a four-layer orthonormal mixing with per-feature standardisation and ``N(0, 0.01^2)`` observation
+noise; discrete actions with a no-op are kept. :class:`ReferenceToyDBN` is its environment and
+:func:`collect_domain` collects either generator (``generator="current"`` is :func:`collect` of
+``dbn_<name>``, unchanged).
+
 Usage::
 
     from actlib.envs import collect, make
