@@ -35,8 +35,8 @@ appended and fsynced per operation (:class:`optuna.storages.JournalStorage` over
 :class:`optuna.storages.journal.JournalFileBackend`). Per trial: the sampled parameters, the
 full cell configuration and its hash, the validation score at every report step, the final
 validation scores, the final training loss (mean of the last 100 steps) and its unweighted terms,
-the steps trained and the wall time. The study records its budget, seeds and space; resuming it
-with another budget is refused.
+the steps trained, the wall time and the process's CPU time (they differ on a shared core). The
+study records its budget, seeds and space; resuming it with another budget is refused.
 
 Resuming. Run the same command again: the trials that finished (complete or pruned) are counted
 and only the missing ones run. A trial left ``RUNNING`` by a killed process is marked ``FAIL``
@@ -470,7 +470,7 @@ def _objective(trial, spec: StudySpec, data: _Data) -> float:
 
     from actlib.experiments.factorization import training_execution
 
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     space = SEARCH_SPACES[spec.method]
     cell = _trial_cell(spec, config_from_params(spec.method, {n: d.suggest(trial, n) for n, d in space.items()}))
     trial.set_user_attr("config", {**cell.as_config(), "config_hash": cell.config_hash})
@@ -485,7 +485,8 @@ def _objective(trial, spec: StudySpec, data: _Data) -> float:
     def record(**extra) -> None:
         loss, aux = trainer.final_loss()
         for key, value in {"final_loss": loss, "final_aux": aux, "steps": trainer.done,
-                           "wall_s": time.perf_counter() - start, **extra}.items():
+                           "wall_s": time.perf_counter() - start, "cpu_s": time.process_time() - start_cpu,
+                           **extra}.items():
             trial.set_user_attr(key, _finite(value))
 
     for step in spec.report_steps:
@@ -579,7 +580,8 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
             if progress:
                 row = _row(study.trials[trial.number])
                 print(f"{name} trial {row['number']} ({done + 1}/{trials}): {row['state']}, value "
-                      f"{row['value']}, {row['steps']} steps, {row['wall_s']:.1f} s", file=sys.stderr)
+                      f"{row['value']}, {row['steps']} steps, {row['wall_s']:.1f} s ({row['cpu_s']:.1f} s CPU)",
+                      file=sys.stderr)
     return path
 
 
@@ -595,7 +597,7 @@ def _row(trial) -> dict[str, Any]:
             "intermediate": {str(step): v for step, v in sorted(trial.intermediate_values.items())},
             "validation": attrs.get("validation"), "final_loss": attrs.get("final_loss"),
             "final_aux": attrs.get("final_aux"), "steps": attrs.get("steps"),
-            "wall_s": attrs.get("wall_s"), "diverged": attrs.get("diverged"),
+            "wall_s": attrs.get("wall_s"), "cpu_s": attrs.get("cpu_s"), "diverged": attrs.get("diverged"),
             "config_hash": attrs.get("config", {}).get("config_hash")}
 
 
