@@ -69,6 +69,17 @@ def test_sampled_configs_build_the_methods_config(method):
         study.tell(trial, 0.0)
 
 
+def test_every_method_draws_the_same_shared_dimensions_in_a_slot():
+    shared = list(tuning._COMMON)
+    for slot in range(3):
+        draws = set()
+        for method, space in tuning.SEARCH_SPACES.items():
+            assert list(space)[:len(shared)] == shared, method
+            trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=tuning.slot_seed(0, slot))).ask()
+            draws.add(tuple(space[name].suggest(trial, name) for name in shared))
+        assert len(draws) == 1
+
+
 def test_config_from_params_rejects_unknown_names():
     with pytest.raises(KeyError, match="not_a_field"):
         tuning.config_from_params("acf", {"not_a_field": 1.0})

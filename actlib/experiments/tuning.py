@@ -11,6 +11,9 @@ What a trial does (:func:`run_study`):
    :data:`SEARCH_SPACES`. The sampler of the ``k``-th trial to finish is seeded with
    ``(seed, k)`` (:func:`slot_seed`), so a search gives the same configurations whether it runs in
    one sitting or is resumed, and a trial killed midway is retried with the configuration it had.
+   The shared dimensions come first in every space, so the ``k``-th trial of every method and
+   domain has the same learning rate, batch size and encoder widths (common random numbers: the
+   methods are compared on the same draws of what they share).
 2. The configuration becomes a :class:`~actlib.experiments.factorization.FactorizationCell` of the
    study's mode (:func:`actlib.experiments.factorization.make_cell`, one training seed,
    :data:`TUNING_SEED`) and trains on the cell's training data (``data_seed``) exactly as
