@@ -155,6 +155,10 @@ def recovered(records: Records, name: str, method: str = "acf") -> list[str] | N
     return [f for f, ok in zip(names, np.all(diagonals > RECOVERED_R2, axis=0), strict=True) if ok]
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def _fmt(values: list[float]) -> str:
     return "/".join(f"{v:.3f}" for v in values)
 
@@ -171,6 +175,23 @@ def _shift(change: tuple[float, bool] | None, what: str) -> str:
     if change is None:
         return f"{what} cannot be measured (no common seed)"
     return f"{what} by {change[0]:+.3f} ({'outside' if change[1] else 'within'} the seed spread)"
+
+
+def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str, tuple[float, bool]]) -> str:
+    """Which rung carries ``domain``'s gap: a change that closes at least half of it outside the
+    seed spread does; otherwise none run so far does, and rung (a) says whether perception could."""
+    carrying = [name for name, (shift, clear) in changes.items() if clear and gap > 0 and shift >= gap / 2]
+    if carrying:
+        return f"on {domain}, {' and '.join(carrying)} closes at least half of the gap outside the seed spread"
+    acf, markov = diag_seeds(records, _name("a", domain, "ours")), diag_seeds(records, _name("a", domain, "ours"), "markov")
+    text = (f"on {domain}, none of the changes run on pixels ({len(changes)} so far) closes half of the gap "
+            "outside the seed spread")
+    thesis = TABLE_3_2["acf"][domain]["diag"][0]
+    if acf is not None and markov is not None and compare(acf, markov) != "beats" and np.mean(acf) < thesis:
+        text += (", and ACF neither beats Markov nor reaches the thesis's diag even on the true factors without "
+                 "perception: the shortfall "
+                 "lies in what the objective learns at these untuned settings, not in the encoder of pixels")
+    return text
 
 
 def verdicts(records: Records) -> dict[str, str]:
@@ -220,6 +241,7 @@ def verdicts(records: Records) -> dict[str, str]:
         # Which single change closes the most of the gap?
         if gap is None:
             out[f"ch03_ladder_gap_{domain}"] = f"the {domain} gap cannot be measured yet (rung d not run)"
+            out[f"ch03_ladder_conclusion_{domain}"] = f"on {domain} the ladder cannot conclude yet"
             continue
         changes = {}
         for name, rung in _ladder.ladder().items():
@@ -231,12 +253,13 @@ def verdicts(records: Records) -> dict[str, str]:
             change = None if ref_values is None else effect(values, ref_values)
             if change is not None:
                 changes[f"({rung.rung}) {rung.variant}"] = change
+        out[f"ch03_ladder_conclusion_{domain}"] = _conclusion(records, domain, gap, changes)
         text = (f"our quick ACF on {domain} pixels averages {np.mean(list(pixels.values())):.3f} against "
                 f"the thesis's {thesis:.3f}, a gap of {gap:+.3f}")
         if changes:
             best = max(changes, key=lambda k: changes[k][0])
             closes = "closes" if changes[best][0] >= gap else "does not close"
-            text += (f"; of the {len(changes)} single changes run on pixels, "
+            text += (f"; of the {_count(len(changes), 'single change')} run on pixels, "
                      + _shift(changes[best], f"{best} moves ACF the most,") + f", and {closes} it")
         out[f"ch03_ladder_gap_{domain}"] = text
     return out
