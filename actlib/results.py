@@ -293,9 +293,10 @@ def _read_regular(path: Path) -> bytes:
             raise ResultIntegrityError(f"{path} is a symbolic link; files under data/ must be regular "
                                        f"files") from error
         raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ResultIntegrityError(f"{path} is not a regular file")
     with os.fdopen(fd, "rb") as handle:
-        if not stat.S_ISREG(os.fstat(handle.fileno()).st_mode):
-            raise ResultIntegrityError(f"{path} is not a regular file")
         return handle.read()
 
 
@@ -510,7 +511,8 @@ def save_result(name: str, values: Mapping[str, Any], *, config: Mapping[str, An
             commit made while a long run was going is not attributed to it.
 
     Raises:
-        ValueError: NaN/Inf in the record. ManifestError: the manifest is unusable (nothing written).
+        ValueError: NaN/Inf in the record. TypeError: a value JSON cannot hold.
+        ManifestError: the manifest is unusable (nothing is written).
     """
     path = result_path(name)
     record = {"format": _FORMAT, "name": name, "values": dict(values), "config": dict(config),
@@ -520,6 +522,8 @@ def save_result(name: str, values: Mapping[str, Any], *, config: Mapping[str, An
         data = _json_bytes(record)
     except ValueError as error:
         raise ValueError(f"result {name!r} is not JSON-serialisable without NaN/Inf: {error}") from error
+    except TypeError as error:
+        raise TypeError(f"result {name!r} is not JSON-serialisable: {error}") from error
     return _store(path, data)
 
 

@@ -366,6 +366,9 @@ def test_symbolic_links_never_serve_another_files_numbers(data_folder, tmp_path_
         results.load_result("ch0_far")
     assert any("ch0_far.json" in p and "symbolic link" in p for p in results.verify_manifest())
     assert results.load_result("ch0_real")["values"]["diag"] == 0.25
+    (data_folder / "results" / "ch0_folder.json").mkdir()
+    with pytest.raises(results.ResultIntegrityError, match="ch0_folder.json is not a regular file"):
+        results.load_result("ch0_folder")
 
 
 def test_a_symlinked_results_folder_is_refused_for_reading_and_writing(data_folder, tmp_path_factory):
