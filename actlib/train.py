@@ -245,6 +245,9 @@ def fit(
             this training (same tag, steps, batch size, seeds, dataset size, optimiser settings and
             parameter layout), and save to it every ``state.save_every_s`` seconds and after the
             last chunk. A resumed run with the same chunk size ends exactly as an uninterrupted one.
+            Both are best-effort: a save that fails warns and training goes on, and a file that
+            fails the checks of :mod:`actlib.training_state` (its sizes, step count, finiteness:
+            NaN weights are never resumed) warns and training starts from step 0.
 
     Returns:
         A :class:`FitResult` with the trained parameters and per-step loss history.
