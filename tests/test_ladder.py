@@ -189,3 +189,14 @@ def test_report_lists_the_factors_recovered_in_every_seed():
     found = report.recovered({"x": record}, "x")
     assert found == [n for n in names if n != "taxi_y"]
     assert report.recovered({"x": record}, "x", "markov") is None
+
+
+def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
+    from actlib.experiments import ladder_report as report
+
+    records = {name: None for name in ladder.ladder()}
+    records.update(ch3_ladder_a_doorkey_ours=_record([0.47, 0.48], [0.35, 0.36]),
+                   ch3_ladder_d_doorkey_ours=_record([0.17, 0.18], [0.20, 0.21]))
+    assert "the gap is in perception" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+    records["ch3_ladder_a_doorkey_ours"] = _record([0.30, 0.31], [0.35, 0.36])
+    assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]

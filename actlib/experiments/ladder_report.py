@@ -178,20 +178,30 @@ def _shift(change: tuple[float, bool] | None, what: str) -> str:
 
 
 def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str, tuple[float, bool]]) -> str:
-    """Which rung carries ``domain``'s gap: a change that closes at least half of it outside the
-    seed spread does; otherwise none run so far does, and rung (a) says whether perception could."""
+    """Which rung carries ``domain``'s gap. A change on pixels that closes at least half of it outside
+    the seed spread does. Otherwise rung (a) decides between perception (removing it closes half of
+    the gap outside the seed spread and ACF then beats Markov) and the objective (ACF neither beats
+    Markov nor reaches the thesis even without perception); else the ladder does not say."""
     carrying = [name for name, (shift, clear) in changes.items() if clear and gap > 0 and shift >= gap / 2]
     if carrying:
         return f"on {domain}, {' and '.join(carrying)} closes at least half of the gap outside the seed spread"
-    acf, markov = diag_seeds(records, _name("a", domain, "ours")), diag_seeds(records, _name("a", domain, "ours"), "markov")
     text = (f"on {domain}, none of the changes run on pixels ({len(changes)} so far) closes half of the gap "
             "outside the seed spread")
-    thesis = TABLE_3_2["acf"][domain]["diag"][0]
-    if acf is not None and markov is not None and compare(acf, markov) != "beats" and np.mean(acf) < thesis:
-        text += (", and ACF neither beats Markov nor reaches the thesis's diag even on the true factors without "
-                 "perception: the shortfall "
-                 "lies in what the objective learns at these untuned settings, not in the encoder of pixels")
-    return text
+    mixed = _name("a", domain, "ours")
+    acf, markov = diag_seeds(records, mixed), diag_seeds(records, mixed, "markov")
+    if acf is None or markov is None:
+        return text + "; rung (a) is not yet run"
+    perception = effect(diag_by_seed(records, mixed), diag_by_seed(records, _name("d", domain, "ours")))
+    versus = compare(acf, markov)
+    if perception and perception[1] and gap > 0 and perception[0] >= gap / 2 and versus == "beats":
+        return text + (f", but removing perception does ({perception[0]:+.3f}, outside the seed spread), and "
+                       "without it ACF beats Markov: the gap is in perception (the pixel encoder or the "
+                       "images), not in the objective")
+    if versus != "beats" and np.mean(acf) < TABLE_3_2["acf"][domain]["diag"][0]:
+        return text + (", and ACF neither beats Markov nor reaches the thesis's diag even on the true factors "
+                       "without perception: the shortfall lies in what the objective learns at these untuned "
+                       "settings, not in the encoder of pixels")
+    return text + "; rung (a) does not single out perception or the objective either"
 
 
 def verdicts(records: Records) -> dict[str, str]:
