@@ -147,3 +147,20 @@ def test_nash_cell_generator_option_keeps_current_hashes():
         make_nash_cell("dbn_diagonal", mode="quick", generator="other")
     with pytest.raises(ValueError, match="toy DBN domains only"):
         make_nash_cell("taxi", mode="quick", generator="reference")
+
+
+def test_domain_overrides_enter_the_config_only_when_given():
+    from actlib.experiments.nash import make_nash_cell
+    from actlib.experiments.toy_dbn_diagnosis import diagnosis_cell, result_name
+
+    plain = diagnosis_cell("diagonal", "current")
+    assert "domain_overrides" not in plain.as_config()
+    assert plain.config_hash == make_nash_cell("dbn_diagonal", mode="quick", variants=("nash_at", "ws_at"),
+                                               seeds=(0,)).config_hash
+    ablation = diagnosis_cell("diagonal", "current", overrides=[("sigma", 0.01)])
+    assert ablation.as_config()["domain_overrides"] == [["sigma", 0.01]] and ablation.config_hash != plain.config_hash
+    assert result_name("diagonal", "current", ablation.domain_overrides) == "ch4_diagnosis_diagonal_current_sigma0.01"
+    assert result_name("dbn_diagonal", "reference") == "ch4_diagnosis_diagonal_reference"
+    data = collect_domain("diagonal", 100, seed=0, sigma=0.01)
+    from actlib.envs import collect
+    np.testing.assert_array_equal(data.obs, collect("dbn_diagonal", 100, seed=0, sigma=0.01).obs)

@@ -675,12 +675,14 @@ def check_generator(generator: str) -> str:
 
 
 def collect_domain(domain: str, n_transitions: int, *, seed: int, generator: str = "current",
-                   episode_length: int | None = None):
+                   episode_length: int | None = None, **env_kwargs: Any):
     """Transitions of toy domain ``domain`` (``"dbn_<name>"`` or ``"<name>"``) from ``generator``.
 
     ``"current"`` is exactly :func:`actlib.envs.collect` of ``dbn_<name>`` (50-step episodes);
     ``"reference"`` collects :class:`ReferenceToyDBN` with ``episode_length`` (default 1: each
-    transition from its own ``N(0, I)`` start). Uniform random actions either way.
+    transition from its own ``N(0, I)`` start). Uniform random actions either way. ``env_kwargs``
+    change the domain's parameters (:class:`ToyDBN`: ``rho, c, b, sigma``; :class:`ReferenceToyDBN`:
+    ``step, b, sigma, obs_noise``).
 
     Returns:
         :class:`actlib.data.Transitions` (``obs`` ``float32 [N, 16]``, ``state`` ``float32 [N, 4]``).
@@ -690,7 +692,7 @@ def collect_domain(domain: str, n_transitions: int, *, seed: int, generator: str
     name = domain.removeprefix("dbn_") if isinstance(domain, str) else domain
     if check_generator(generator) == "current":
         get_domain(name)
-        return collect(f"dbn_{name}", n_transitions, seed=seed, episode_length=episode_length)
-    env = ReferenceToyDBN(name)
+        return collect(f"dbn_{name}", n_transitions, seed=seed, episode_length=episode_length, **env_kwargs)
+    env = ReferenceToyDBN(name, **env_kwargs)
     return collect(env, n_transitions, seed=seed,
                    episode_length=REF_EPISODE_LENGTH if episode_length is None else episode_length)

@@ -72,6 +72,9 @@ class NashCell:
             ``dbn_<name>`` and keeps the cell's config (and hash) as it was before the option existed;
             ``"reference"`` collects :class:`actlib.envs.toy_dbn.ReferenceToyDBN` instead (toy
             domains only) and enters the config.
+        domain_overrides: ``(name, value)`` pairs of domain parameters changed from the generator's
+            values (the environment's keyword arguments, e.g. ``(("sigma", 0.01),)`` for
+            :class:`actlib.envs.toy_dbn.ToyDBN`); the default ``()`` keeps the config (and hash).
         factor_disagreement: the factor players' ``d_f`` (:data:`actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`);
             the default ``"K"`` keeps the config (and hash) as before the option existed.
     """
@@ -86,6 +89,7 @@ class NashCell:
     n_signal: int = 8_192
     generator: str = "current"
     factor_disagreement: str = "K"
+    domain_overrides: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if self.pretrain.method != "acf":
@@ -97,9 +101,9 @@ class NashCell:
         if self.factor_disagreement not in FACTOR_DISAGREEMENTS:
             raise ValueError(f"factor_disagreement must be one of {FACTOR_DISAGREEMENTS}; got "
                              f"{self.factor_disagreement!r}")
-        if self.generator != "current" and self.pretrain.domain not in TOY_DBN_DOMAINS:
-            raise ValueError(f"generator {self.generator!r} exists for the toy DBN domains only; "
-                             f"got domain {self.pretrain.domain!r}")
+        if (self.generator != "current" or self.domain_overrides) and self.pretrain.domain not in TOY_DBN_DOMAINS:
+            raise ValueError(f"generator {self.generator!r} and domain_overrides exist for the toy DBN domains "
+                             f"only; got domain {self.pretrain.domain!r}")
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown or not self.variants:
             raise KeyError(f"unknown or missing variants {unknown}; known: {sorted(VARIANTS)}")
@@ -117,14 +121,16 @@ class NashCell:
     @property
     def name(self) -> str:
         """Result name: ``ch4_<domain>_nash`` (``ch4_<domain>_nash_<generator>`` off the current generator)."""
-        suffix = "" if self.generator == "current" else f"_{self.generator}"
+        suffix = ("" if self.generator == "current" else f"_{self.generator}") + "".join(
+            f"_{key}{value:g}" for key, value in self.domain_overrides)
         return f"ch4_{self.domain}_nash{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["pretrain"] = self.pretrain.as_config()
         config["variants"] = list(self.variants)
-        for key, default in (("generator", "current"), ("factor_disagreement", "K")):
+        config["domain_overrides"] = [list(pair) for pair in self.domain_overrides]
+        for key, default in (("generator", "current"), ("factor_disagreement", "K"), ("domain_overrides", [])):
             if config[key] == default:  # cells with the defaults keep the hashes they had before the option
                 del config[key]
         return config
@@ -156,7 +162,7 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
     """Phase 1: :func:`~actlib.experiments.factorization.train_cell` on the current generator; on
     another, the same steps (data, method, ``fit``, subset of ``n_signal`` training transitions) with
     the data of :func:`actlib.envs.toy_dbn.collect_domain`."""
-    if cell.generator == "current":
+    if cell.generator == "current" and not cell.domain_overrides:
         return train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
     from actlib.envs.toy_dbn import collect_domain
     from actlib.methods.acf import observation_mean
@@ -164,9 +170,11 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
 
     pretrain = cell.pretrain
     start = time.perf_counter()
-    train = collect_domain(pretrain.domain, pretrain.n_train, seed=pretrain.data_seed, generator=cell.generator)
+    overrides = dict(cell.domain_overrides)
+    train = collect_domain(pretrain.domain, pretrain.n_train, seed=pretrain.data_seed, generator=cell.generator,
+                           **overrides)
     evaluation = collect_domain(pretrain.domain, pretrain.n_eval, seed=pretrain.data_seed + 1,
-                                generator=cell.generator)
+                                generator=cell.generator, **overrides)
     n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
     collect_s = time.perf_counter() - start
     method = METHODS[pretrain.method](TOY_DBN_DOMAINS[pretrain.domain], n_actions, train.obs.shape[1:],

@@ -17,9 +17,10 @@ with :func:`actlib.results.save_result`; a copy of each record is first written 
 folder given by ``--backup-dir``. Command line::
 
     python -m actlib.experiments.toy_dbn_diagnosis [--domains dense_dag ...] [--generators ...]
-        [--seeds 0] [--backup-dir DIR] [--list] [--resave DIR]
+        [--seeds 0] [--sigma S] [--backup-dir DIR] [--list] [--resave DIR]
 
-It skips every (domain, generator) whose stored result has the current configuration hash.
+``--sigma S`` changes only the transition noise (a single-ingredient ablation, stored with the suffix
+``_sigma<S>``). It skips every (domain, generator) whose stored result has the current configuration hash.
 ``--resave DIR`` stores the backups found in ``DIR`` (after a failed ``save_result``) instead of
 running anything.
 """
@@ -48,18 +49,23 @@ DIAGNOSIS_MODE = "quick"
 SCORES: tuple[str, ...] = ("diag", "off_mean", "off_max")
 
 
-def result_name(domain: str, generator: str) -> str:
-    """``ch4_diagnosis_<domain>_<generator>`` (``domain`` with or without the ``dbn_`` prefix)."""
-    return f"ch4_diagnosis_{domain.removeprefix('dbn_')}_{check_generator(generator)}"
+def result_name(domain: str, generator: str, overrides: Sequence[tuple[str, float]] = ()) -> str:
+    """``ch4_diagnosis_<domain>_<generator>[_<parameter><value>...]`` (``domain`` with or without ``dbn_``),
+    e.g. ``ch4_diagnosis_diagonal_current_sigma0.01`` for a single-ingredient ablation."""
+    suffix = "".join(f"_{key}{value:g}" for key, value in overrides)
+    return f"ch4_diagnosis_{domain.removeprefix('dbn_')}_{check_generator(generator)}{suffix}"
 
 
-def diagnosis_cell(domain: str, generator: str, *, seeds: Sequence[int] = (0,)) -> NashCell:
-    """The Nash-ACF cell of ``domain`` on ``generator``: quick-mode budget, :data:`DIAGNOSIS_VARIANTS`."""
+def diagnosis_cell(domain: str, generator: str, *, seeds: Sequence[int] = (0,),
+                   overrides: Sequence[tuple[str, float]] = ()) -> NashCell:
+    """The Nash-ACF cell of ``domain`` on ``generator``: quick-mode budget, :data:`DIAGNOSIS_VARIANTS`;
+    ``overrides`` change domain parameters (``NashCell.domain_overrides``, e.g. ``[("sigma", 0.01)]``)."""
     name = domain.removeprefix("dbn_")
     if name not in DOMAIN_NAMES:
         raise KeyError(f"domain: unknown toy DBN domain {domain!r}; known: {', '.join(DOMAIN_NAMES)}")
     return make_nash_cell(f"dbn_{name}", mode=DIAGNOSIS_MODE, variants=DIAGNOSIS_VARIANTS, seeds=tuple(seeds),
-                          generator=check_generator(generator))
+                          generator=check_generator(generator),
+                          domain_overrides=tuple((str(k), float(v)) for k, v in overrides))
 
 
 def per_seed_scores(values: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
@@ -84,7 +90,7 @@ def stored_diagnosis(cell: NashCell) -> dict[str, Any] | None:
     from actlib.results import ResultIntegrityError, load_result
 
     try:
-        record = load_result(result_name(cell.domain, cell.generator))
+        record = load_result(result_name(cell.domain, cell.generator, cell.domain_overrides))
     except (FileNotFoundError, ResultIntegrityError):
         return None
     return record if record["config"].get("config_hash") == cell.config_hash else None
@@ -98,7 +104,7 @@ def store_diagnosis(cell: NashCell, values: dict[str, Any], *, wall_time_s: floa
     """
     from actlib.results import save_result
 
-    name = result_name(cell.domain, cell.generator)
+    name = result_name(cell.domain, cell.generator, cell.domain_overrides)
     config = {**cell.as_config(), "config_hash": cell.config_hash}
     record = {"name": name, "values": values, "config": config, "seeds": list(cell.seeds),
               "wall_time_s": wall_time_s, "command": command, "provenance": origin}
@@ -133,6 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--domains", nargs="+", choices=DOMAIN_NAMES, default=list(DOMAIN_NAMES))
     parser.add_argument("--generators", nargs="+", choices=GENERATORS, default=list(GENERATORS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--sigma", type=float, default=None,
+                        help="override the transition noise std (a single-ingredient ablation)")
     parser.add_argument("--backup-dir", type=Path, default=None, help="write each record here before storing it")
     parser.add_argument("--list", action="store_true", help="list the cells and whether they are stored")
     parser.add_argument("--resave", type=Path, default=None, metavar="DIR",
@@ -142,8 +150,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _resave(args.resave)
     for domain in args.domains:
         for generator in args.generators:
-            cell = diagnosis_cell(domain, generator, seeds=args.seeds)
-            name = result_name(domain, generator)
+            overrides = [] if args.sigma is None else [("sigma", args.sigma)]
+            cell = diagnosis_cell(domain, generator, seeds=args.seeds, overrides=overrides)
+            name = result_name(domain, generator, cell.domain_overrides)
             if stored_diagnosis(cell) is not None:
                 print(f"{name}: stored, skipped", flush=True)
                 continue
@@ -152,7 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 continue
             origin = provenance()
             command = (f"python -m actlib.experiments.toy_dbn_diagnosis --domains {domain} "
-                       f"--generators {generator} --seeds {' '.join(map(str, args.seeds))}")
+                       f"--generators {generator} --seeds {' '.join(map(str, args.seeds))}"
+                       + ("" if args.sigma is None else f" --sigma {args.sigma:g}"))
             start = time.perf_counter()
             values = run_diagnosis(cell)
             path = store_diagnosis(cell, values, wall_time_s=time.perf_counter() - start, command=command,
