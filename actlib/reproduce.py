@@ -25,6 +25,17 @@ single-threaded process (on 2 cores, 2 workers). ``--backend ray`` sends the sam
 cluster instead (``--ray-address``, or a local one of ``--workers`` CPUs; ``pip install 'actlib[ray]'``).
 Either way the results come back to the driving process, which alone writes them and the manifest
 (under a lock, so concurrent runs cannot drop each other's entries).
+
+A run checks everything before its first cell: the whole plan (every chapter's cells, built at
+once; a chapter, domain or method name the chapter does not have, a plan that selects no cell, or
+one cell twice is a :class:`PlanError`, which the command line reports as a usage error listing
+the known names; repeated names count once; under ``all``, each chapter takes the domains and
+methods it has, so ``all --domains grid2d`` runs Chapter 3's Grid2D cells and nothing else); the
+mode (``--mode``, else ``$ACTBOOK_MODE``, else ``full``; an invalid ``$ACTBOOK_MODE`` is an error
+even beside ``--mode``); ``--workers`` (a positive integer); and the results store
+(:func:`actlib.results.check_store`: a missing or malformed ``data/manifest.json`` stops the run
+with its remedy, and a run first clears what killed writes left and checks that it can write).
+``--dry-run`` prints the plan, or the error, never a traceback.
 """
 
 from __future__ import annotations
@@ -37,12 +48,15 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, NamedTuple
 
-from actlib.config import MODES, check_mode
+from actlib.config import ENV_VAR, MODES, check_mode
 from actlib.results import (
+    ManifestError,
     ResultIntegrityError,
+    check_store,
     load_result,
     provenance,
     save_checkpoint,
@@ -153,6 +167,8 @@ def _stored_status(name: str, config_hash: str) -> tuple[str, dict | None]:
         record = load_result(name)
     except FileNotFoundError:
         return "missing", None
+    except ManifestError:  # the whole store is in question: never a reason to rerun a cell
+        raise
     except ResultIntegrityError as error:
         print(f"  {name}: stored result is not trustworthy ({error}); rerunning", file=sys.stderr)
         return "stale", None
@@ -267,6 +283,89 @@ def _ray_cluster(tasks: dict, workers: int, address: str | None):
 BACKENDS = ("local", "ray")
 
 
+class PlanError(ValueError):
+    """A run's plan is invalid: a name its chapter does not have, no cell selected, a cell twice.
+    Raised before any cell runs; the command line reports it as a usage error."""
+
+
+class _Part(NamedTuple):
+    """One chapter's share of a plan: the names that select its cells, and the cells."""
+
+    chapter: str
+    domains: tuple[str, ...] | None
+    methods: tuple[str, ...] | None
+    cells: list
+
+
+def _known_names(chapter: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(domains, methods)``: the names that select ``chapter``'s cells."""
+    from actlib.experiments.factorization import DOMAINS, METHODS, TOY_DBN_DOMAINS
+
+    if chapter == "ch3":
+        return tuple(DOMAINS), (*METHODS, "checkpoint")
+    if chapter == "ch4":
+        return (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS), ("nash", *CH4_BASELINES)
+    if chapter == "ch5":
+        from actlib.experiments import camp
+
+        return (*camp.DOMAINS, "antmaze"), tuple(camp.METHODS)  # camp.cells also takes antmaze
+    from actlib.experiments import nms
+
+    return tuple(nms.DOMAINS), ("nms",)  # nms.cells runs every method of its table
+
+
+def _asked(kind: str, names: Sequence[str] | None) -> tuple[str, ...] | None:
+    """The ``kind`` names asked for, each once, in order (None: all)."""
+    if names is None:
+        return None
+    if not isinstance(names, list | tuple) or not all(isinstance(name, str) for name in names):
+        raise PlanError(f"{kind} must be a list of names; got {names!r}")
+    if not names:
+        raise PlanError(f"{kind} is empty: leave it out to select every {kind[:-1]}")
+    return tuple(dict.fromkeys(names))
+
+
+def _selection(chapter: str, domains, methods) -> str:
+    return " ".join([chapter, *(f"--{kind} {' '.join(names)}" for kind, names
+                                in (("domains", domains), ("methods", methods)) if names)])
+
+
+def _plan(chapter: str, mode: str, domains, methods) -> list[_Part]:
+    """Every cell a run of ``chapter`` (or ``"all"``) would visit, checked whole: see the module
+    docstring. ``mode`` is already checked."""
+    if chapter != "all" and chapter not in CHAPTERS:
+        raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
+    chapters = CHAPTERS if chapter == "all" else (chapter,)
+    domains, methods = _asked("domains", domains), _asked("methods", methods)
+    filtered = domains is not None or methods is not None
+    known = {each: _known_names(each) for each in chapters} if filtered else {}
+    for kind, asked, index in (("domain", domains, 0), ("method", methods, 1)):
+        unknown = [name for name in asked or () if not any(name in names[index] for names in known.values())]
+        if unknown:
+            listing = "; ".join(f"{each}: {', '.join(names[index])}" for each, names in known.items())
+            raise PlanError(f"unknown {kind}(s) {', '.join(map(repr, unknown))} for {chapter}; known "
+                            f"{kind}s: {listing}")
+    parts = []
+    for each in chapters:
+        own = [None if asked is None else tuple(n for n in asked if n in known[each][index])
+               for index, asked in enumerate((domains, methods))]
+        if () not in own:  # under "all", a chapter with none of the names asked has no cell
+            parts.append(_Part(each, *own, _cells(each, mode, *own)))
+    names = [_result_name(cell, mode) for part in parts for cell in part.cells]
+    if filtered and not names:
+        hint = ""
+        if domains is not None and methods is not None:  # say what the domains alone select
+            alone = [_result_name(cell, mode) for part in _plan(chapter, mode, domains, None)
+                     for cell in part.cells]
+            hint = f"; {_selection(chapter, domains, None)} selects {', '.join(alone) or 'no cell either'}"
+        raise PlanError(f"{_selection(chapter, domains, methods)} selects no cell in {mode} mode{hint} "
+                        f"(python -m actlib.reproduce {chapter} --mode {mode} --dry-run lists them all)")
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise PlanError(f"the plan of {chapter} holds the cell(s) {repeated} more than once")
+    return parts
+
+
 def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
     """What :func:`run` would do, without running anything: one row per cell.
 
@@ -274,25 +373,27 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
     ``"stale"``: stored with another config hash or failing its checksum, rerun;
     ``"missing"``: never run) and, for stored cells, ``wall_time_s`` and ``created_utc``. A full-mode
     cell not stored whose training was saved part-way also has ``saved_step`` and ``steps``.
+
+    Raises:
+        PlanError: the plan is invalid (module docstring). ManifestError: the store is unusable.
     """
-    if chapter == "all":
-        return [row for each in CHAPTERS for row in plan(each, mode=mode, domains=domains, methods=methods)]
-    if chapter not in CHAPTERS:
-        raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
     mode = check_mode(mode)
+    parts = _plan(chapter, mode, domains, methods)
+    check_store()
     rows = []
-    for cell in _cells(chapter, mode, domains, methods):
-        name = _result_name(cell, mode)
-        status, record = _stored_status(name, cell.config_hash)
-        row = {"chapter": chapter, "name": name, "status": status}
-        if record is not None:
-            row.update(wall_time_s=float(record["wall_time_s"]),
-                       created_utc=record.get("provenance", {}).get("created_utc"))
-        if status != "stored" and mode == "full":
-            saved = _saved_training_steps(cell)
-            if saved is not None:
-                row.update(saved_step=saved, steps=int(cell.steps))
-        rows.append(row)
+    for part in parts:
+        for cell in part.cells:
+            name = _result_name(cell, mode)
+            status, record = _stored_status(name, cell.config_hash)
+            row: dict[str, Any] = {"chapter": part.chapter, "name": name, "status": status}
+            if record is not None:
+                row.update(wall_time_s=float(record["wall_time_s"]),
+                           created_utc=record.get("provenance", {}).get("created_utc"))
+            if status != "stored" and mode == "full":
+                saved = _saved_training_steps(cell)
+                if saved is not None:
+                    row.update(saved_step=saved, steps=int(cell.steps))
+            rows.append(row)
     return rows
 
 
@@ -321,6 +422,9 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
         address: str | None = None) -> list[str]:
     """Run every cell of ``chapter`` (or of every chapter, ``"all"``) not already stored.
 
+    The whole plan and the store are checked first (module docstring), so a bad name or an unusable
+    manifest stops the run before any cell, never hours into it.
+
     Args:
         workers: cells run at once, each in its own single-threaded process (1 with the local
             backend: in this process, one after the other). With ``backend="ray"`` and no
@@ -331,13 +435,11 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
         address: a running Ray cluster's address (``backend="ray"`` only; default ``RAY_ADDRESS``).
 
     Returns the names of the result files written (in completion order).
+
+    Raises:
+        PlanError, ManifestError: as :func:`plan`. PermissionError: the store cannot be written.
     """
-    if chapter == "all":
-        return [name for each in CHAPTERS
-                for name in run(each, mode=mode, domains=domains, methods=methods, force=force,
-                                progress=progress, workers=workers, backend=backend,
-                                address=address)]
-    if chapter not in CHAPTERS:
+    if chapter != "all" and chapter not in CHAPTERS:
         raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer; got {workers!r}")
@@ -346,7 +448,18 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     if address is not None and backend != "ray":
         raise ValueError(f"address is for backend='ray'; got backend={backend!r}")
     mode = check_mode(mode)
-    cells = _cells(chapter, mode, domains, methods)
+    parts = _plan(chapter, mode, domains, methods)
+    for note in check_store(writable=True):
+        print(f"data: {note}", flush=True)
+    return [name for part in parts
+            for name in _run_part(part, mode, force=force, progress=progress, workers=workers,
+                                  backend=backend, address=address)]
+
+
+def _run_part(part: _Part, mode: str, *, force: bool, progress: bool, workers: int, backend: str,
+              address: str | None) -> list[str]:
+    """Run one chapter's share of a checked plan (see :func:`run`)."""
+    chapter, domains, methods, cells = part
     started = time.perf_counter()
     pending = []
     for index, cell in enumerate(cells, 1):
@@ -393,15 +506,40 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     return written
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of ``--workers``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {value}")
+    return value
+
+
+def _mode(parser: argparse.ArgumentParser, given: str | None) -> str:
+    """``--mode``, else ``$ACTBOOK_MODE``, else ``full``; an invalid ``$ACTBOOK_MODE`` is an error."""
+    raw = os.environ.get(ENV_VAR, "")
+    try:
+        from_env = check_mode(raw) if raw.strip() else None
+    except ValueError:
+        parser.error(f"${ENV_VAR}={raw!r} is not a valid mode: expected one of {MODES} (or unset it; "
+                     f"--mode chooses the mode of a run, full by default)")
+    if given is None and from_env is not None:
+        print(f"mode {from_env} (from ${ENV_VAR}; --mode overrides it)", file=sys.stderr)
+    return given or from_env or "full"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("chapter", choices=(*CHAPTERS, "all"))
-    parser.add_argument("--mode", choices=MODES, default="full")
+    parser.add_argument("--mode", choices=MODES, default=None,
+                        help=f"budgets (default: ${ENV_VAR} if set, else full)")
     parser.add_argument("--domains", nargs="+", help="subset of domains (default: all)")
     parser.add_argument("--methods", nargs="+", help="subset of methods (default: all)")
     parser.add_argument("--force", action="store_true", help="rerun cells that are up to date")
     parser.add_argument("--no-progress", action="store_true")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=_positive_int, default=1,
                         help="cells run in parallel, one single-threaded process each (default 1); "
                              "with --backend ray, the size of a local Ray cluster")
     parser.add_argument("--backend", choices=BACKENDS, default="local",
@@ -411,14 +549,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dry-run", action="store_true",
                         help="list every cell as stored / stale / missing (with stored wall times); run nothing")
     args = parser.parse_args(argv)
-    if args.dry_run:
-        _print_plan(plan(args.chapter, mode=args.mode, domains=args.domains, methods=args.methods))
-        return 0
     if args.ray_address is not None and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
-    run(args.chapter, mode=args.mode, domains=args.domains, methods=args.methods, force=args.force,
-        progress=not args.no_progress, workers=args.workers, backend=args.backend,
-        address=args.ray_address)
+    mode = _mode(parser, args.mode)
+    try:
+        if args.dry_run:
+            _print_plan(plan(args.chapter, mode=mode, domains=args.domains, methods=args.methods))
+        else:
+            run(args.chapter, mode=mode, domains=args.domains, methods=args.methods, force=args.force,
+                progress=not args.no_progress, workers=args.workers, backend=args.backend,
+                address=args.ray_address)
+    except PlanError as error:
+        parser.error(str(error))
+    except (ResultIntegrityError, PermissionError) as error:
+        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+        return 1
     return 0
 
 
