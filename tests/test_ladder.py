@@ -150,10 +150,11 @@ def test_report_compares_seed_ranges_and_says_what_is_missing():
     from actlib.experiments import ladder_report as report
 
     assert report.compare([0.5, 0.6], [0.3, 0.4]) == "beats"
-    assert report.compare([0.3], [0.4, 0.5]) == "loses"
+    assert report.compare([0.3, 0.35], [0.4, 0.5]) == "loses"
+    assert report.compare([0.3], [0.4, 0.5]) == "below" and report.compare([0.6], [0.5]) == "above"
     assert report.compare([0.3, 0.6], [0.4, 0.5]) == "ties"
-    assert report.effect({0: 0.5, 1: 0.7}, {0: 0.1, 1: 0.3}) == pytest.approx((0.4, True))
-    assert report.effect({0: 0.5}, {0: 0.1, 1: 0.9}) == pytest.approx((0.4, True))  # common seeds only
+    assert report.effect({0: 0.5, 1: 0.7}, {0: 0.1, 1: 0.3}) == pytest.approx((0.4, True, 2))
+    assert report.effect({0: 0.5}, {0: 0.1, 1: 0.9}) == pytest.approx((0.4, False, 1))  # common seeds only
     assert report.effect({1: 0.5}, {0: 0.1}) is None
     with pytest.raises(ValueError, match="at least one"):
         report.compare([], [0.1])

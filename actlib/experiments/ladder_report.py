@@ -6,7 +6,9 @@ Nothing here trains or recomputes: every number comes from ``data/results/ch3_la
 Verdict rules, stated once so that every sentence of the chapter follows them:
 
 * ACF *beats* a baseline on a rung when every ACF seed's mean diagonal R² is above every baseline
-  seed's, *loses* when every one is below, and *ties* otherwise (the seed ranges overlap).
+  seed's, *loses* when every one is below, and *ties* otherwise (the seed ranges overlap). With a
+  single seed on either side there is no spread: the verdict is only *above* or *below*, and
+  never counts as beating.
 * A change's *effect* is the difference of ACF's mean diagonal (mean over the seeds both runs
   have) between a variant and its reference, at the same budget: for rung (d), the reference protocol against
   ours; for rung (a), our data through the mixing against our pixels (and the reference protocol
@@ -64,11 +66,18 @@ def diag_seeds(records: Records, name: str | None, method: str = "acf") -> list[
     return None if by_seed is None else list(by_seed.values())
 
 
+#: Seeds each side needs before a seed spread exists to compare.
+MIN_SEEDS_FOR_SPREAD = 2
+
+
 def compare(a: list[float], b: list[float]) -> str:
     """``"beats"``, ``"loses"`` or ``"ties"``: whether every value of ``a`` is above (below) every
-    value of ``b`` (see the module docstring)."""
+    value of ``b``; with fewer than :data:`MIN_SEEDS_FOR_SPREAD` values on a side, ``"above"`` or
+    ``"below"`` by the means (see the module docstring)."""
     if not a or not b:
         raise ValueError("compare needs at least one value on each side")
+    if min(len(a), len(b)) < MIN_SEEDS_FOR_SPREAD:
+        return "above" if np.mean(a) > np.mean(b) else "below"
     if min(a) > max(b):
         return "beats"
     if max(a) < min(b):
@@ -76,14 +85,15 @@ def compare(a: list[float], b: list[float]) -> str:
     return "ties"
 
 
-def effect(variant: Mapping[int, float], reference: Mapping[int, float]) -> tuple[float, bool] | None:
+def effect(variant: Mapping[int, float], reference: Mapping[int, float]) -> tuple[float, bool, int] | None:
     """(mean(variant) − mean(reference) over their common seeds, whether those seed ranges are
-    disjoint); None without a common seed. Arguments map seed -> diag."""
+    disjoint, never with a single common seed; the number of common seeds); None without a
+    common seed. Arguments map seed -> diag."""
     common = sorted(set(variant) & set(reference))
     if not common:
         return None
     a, b = [variant[s] for s in common], [reference[s] for s in common]
-    return float(np.mean(a) - np.mean(b)), compare(a, b) != "ties"
+    return float(np.mean(a) - np.mean(b)), compare(a, b) in ("beats", "loses"), len(common)
 
 
 def _name(rung: str, domain: str, variant: str) -> str:
@@ -167,22 +177,25 @@ def _vs_markov(records: Records, name: str) -> str | None:
     acf, markov = diag_seeds(records, name, "acf"), diag_seeds(records, name, "markov")
     if acf is None or markov is None:
         return None
-    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with"}[compare(acf, markov)]
+    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above (one seed, no spread)",
+            "below": "is below (one seed, no spread)"}[compare(acf, markov)]
     return f"ACF {verb} Markov (diag {_fmt(acf)} against {_fmt(markov)})"
 
 
-def _shift(change: tuple[float, bool] | None, what: str) -> str:
+def _shift(change: tuple[float, bool, int] | None, what: str) -> str:
     if change is None:
         return f"{what} cannot be measured (no common seed)"
+    if change[2] < MIN_SEEDS_FOR_SPREAD:
+        return f"{what} by {change[0]:+.3f} (one seed, no spread)"
     return f"{what} by {change[0]:+.3f} ({'outside' if change[1] else 'within'} the seed spread)"
 
 
-def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str, tuple[float, bool]]) -> str:
+def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str, tuple[float, bool, int]]) -> str:
     """Which rung carries ``domain``'s gap. A change on pixels that closes at least half of it outside
     the seed spread does. Otherwise rung (a) decides between perception (removing it closes half of
     the gap outside the seed spread and ACF then beats Markov) and the objective (ACF neither beats
     Markov nor reaches the thesis even without perception); else the ladder does not say."""
-    carrying = [name for name, (shift, clear) in changes.items() if clear and gap > 0 and shift >= gap / 2]
+    carrying = [name for name, (shift, clear, _) in changes.items() if clear and gap > 0 and shift >= gap / 2]
     if carrying:
         return f"on {domain}, {' and '.join(carrying)} closes at least half of the gap outside the seed spread"
     text = (f"on {domain}, none of the changes run on pixels ({len(changes)} so far) closes half of the gap "
