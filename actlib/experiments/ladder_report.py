@@ -30,9 +30,36 @@ import numpy as np
 from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
-__all__ = ["load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows", "verdicts"]
+__all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows", "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
+
+
+def stored_cells() -> str:
+    """What the stored Table 3.2 cells say on Taxi and DoorKey: the quick ACF cell and the full
+    Markov cell (each only when stored with its current configuration) against the thesis's ACF."""
+    from actlib.experiments.factorization import make_cell
+    from actlib.results import ResultIntegrityError, load_result
+
+    def diag(domain: str, method: str, mode: str, suffix: str) -> float | None:
+        cell = make_cell(domain, method, mode=mode)
+        try:
+            record = load_result(cell.name + suffix)
+        except (FileNotFoundError, ResultIntegrityError):
+            return None
+        current = record["config"].get("config_hash") == cell.config_hash
+        return float(record["values"]["summary"]["diag"][0]) if current else None
+
+    said = []
+    for domain in ("taxi", "doorkey"):
+        acf, markov = diag(domain, "acf", "quick", "_quick"), diag(domain, "markov", "full", "")
+        thesis = TABLE_3_2["acf"][domain]["diag"][0]
+        if acf is None or markov is None:
+            said.append(f"on {domain} the stored cells are not both current")
+            continue
+        said.append(f"on {domain} the stored quick ACF cell reaches a diag of {acf:.3f} (thesis {thesis:.3f}), "
+                    f"{'above' if acf > markov else 'not above'} the stored full Markov cell's {markov:.3f}")
+    return "; ".join(said)
 
 
 #: Aligned R² above which a factor counts as recovered: its latent explains most of its variance.
