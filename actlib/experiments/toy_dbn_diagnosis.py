@@ -17,10 +17,10 @@ with :func:`actlib.results.save_result`; a copy of each record is first written 
 folder given by ``--backup-dir``. Command line::
 
     python -m actlib.experiments.toy_dbn_diagnosis [--domains dense_dag ...] [--generators ...]
-        [--seeds 0] [--sigma S] [--backup-dir DIR] [--list] [--resave DIR]
+        [--seeds 0] [--sigma S] [--step S] [--backup-dir DIR] [--list] [--resave DIR]
 
-``--sigma S`` changes only the transition noise (a single-ingredient ablation, stored with the suffix
-``_sigma<S>``). It skips every (domain, generator) whose stored result has the current configuration hash.
+``--sigma S`` changes only the transition noise and ``--step S`` only the reference generator's
+residual step (single-ingredient ablations, stored with the suffixes ``_sigma<S>``, ``_step<S>``). It skips every (domain, generator) whose stored result has the current configuration hash.
 ``--resave DIR`` stores the backups found in ``DIR`` (after a failed ``save_result``) instead of
 running anything.
 """
@@ -141,6 +141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--sigma", type=float, default=None,
                         help="override the transition noise std (a single-ingredient ablation)")
+    parser.add_argument("--step", type=float, default=None,
+                        help="override the reference generator's residual step (0: linear dynamics)")
     parser.add_argument("--backup-dir", type=Path, default=None, help="write each record here before storing it")
     parser.add_argument("--list", action="store_true", help="list the cells and whether they are stored")
     parser.add_argument("--resave", type=Path, default=None, metavar="DIR",
@@ -150,7 +152,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _resave(args.resave)
     for domain in args.domains:
         for generator in args.generators:
-            overrides = [] if args.sigma is None else [("sigma", args.sigma)]
+            overrides = [(key, value) for key, value in (("sigma", args.sigma), ("step", args.step))
+                         if value is not None]
             cell = diagnosis_cell(domain, generator, seeds=args.seeds, overrides=overrides)
             name = result_name(domain, generator, cell.domain_overrides)
             if stored_diagnosis(cell) is not None:
@@ -162,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             origin = provenance()
             command = (f"python -m actlib.experiments.toy_dbn_diagnosis --domains {domain} "
                        f"--generators {generator} --seeds {' '.join(map(str, args.seeds))}"
-                       + ("" if args.sigma is None else f" --sigma {args.sigma:g}"))
+                       + "".join(f" --{key} {value:g}" for key, value in overrides))
             start = time.perf_counter()
             values = run_diagnosis(cell)
             path = store_diagnosis(cell, values, wall_time_s=time.perf_counter() - start, command=command,
