@@ -201,3 +201,11 @@ def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     assert "the gap is in perception" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
     records["ch3_ladder_a_doorkey_ours"] = _record([0.30, 0.31], [0.35, 0.36])
     assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+
+
+def test_stored_cells_says_when_cells_are_missing(tmp_path, monkeypatch):
+    from actlib.experiments import ladder_report as report
+
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
+    said = report.stored_cells()
+    assert "on taxi the stored cells are not both current" in said and "doorkey" in said
