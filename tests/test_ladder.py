@@ -209,3 +209,13 @@ def test_stored_cells_says_when_cells_are_missing(tmp_path, monkeypatch):
     monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
     said = report.stored_cells()
     assert "on taxi the stored cells are not both current" in said and "doorkey" in said
+
+
+def test_report_names_the_factor_most_determined_by_the_others():
+    from actlib.experiments import ladder_report as report
+
+    records = {name: None for name in ladder.ladder()}
+    records.update(ch3_ladder_a_taxi_ours=_record([0.4], [0.5], b=(0.1, 0.1, 0.1, 0.1, 0.9, 0.0)),
+                   ch3_ladder_a_taxi_visgrid=_record([0.4], [0.5], b=(0.1, 0.1, 0.1, 0.1, 0.3, 0.0)))
+    said = report.verdicts(records)["ch03_ladder_b_taxi"]
+    assert "is riding (b = 0.900), against b = 0.300 under the visgrid protocol" in said

@@ -151,7 +151,7 @@ def ladder_rows(records: Records) -> list[dict[str, Any]]:
                    "diag per seed": ", ".join(f"{v:.3f} (seed {s})" for s, v in values.items()),
                    "mean diag": float(np.mean(list(values.values()))),
                    "train s": records[name]["values"]["methods"][method]["train_s"],
-                   "source": f"stored ladder run ({len(values)} seeds, quick budget)"}
+                   "source": f"stored ladder run ({_count(len(values), 'seed')}, quick budget)"}
             ref = diag_by_seed(records, reference, method)
             change = None if ref is None else effect(values, ref)
             if change is not None:
@@ -165,12 +165,13 @@ def ladder_rows(records: Records) -> list[dict[str, Any]]:
     return rows
 
 
-def statistics_rows(records: Records) -> list[dict[str, Any]]:
-    """``b_j`` and marginals of the training data of each stored protocol (rungs a and d collect the
-    same data for a protocol; the first stored one is read)."""
+def statistics_rows(records: Records, domain: str | None = None) -> list[dict[str, Any]]:
+    """``b_j`` and marginals of the training data of each stored protocol (of ``domain``, default
+    all; rungs a and d collect the same data for a protocol, the first stored one is read)."""
     rows, seen = [], set()
     for name, rung in _ladder.ladder().items():
-        if rung.rung not in ("a", "d") or records.get(name) is None or (rung.domain, rung.protocol) in seen:
+        if (rung.rung not in ("a", "d") or records.get(name) is None or (rung.domain, rung.protocol) in seen
+                or domain not in (None, rung.domain)):
             continue
         seen.add((rung.domain, rung.protocol))
         data = records[name]["values"]["data"]
@@ -276,6 +277,17 @@ def verdicts(records: Records) -> dict[str, str]:
         out[f"ch03_ladder_factors_{domain}"] = (
             f"on our {domain} data (aligned R² above {RECOVERED_R2} in every seed), " + "; ".join(said)
             if said else f"the recovered {domain} factors cannot be listed yet (rungs a and d not run)")
+
+        # The data: which factor is most a function of the others in our data, and in the reference's?
+        stats = {row["protocol"]: row for row in statistics_rows(records, domain)}
+        if {"ours", ref} <= set(stats):
+            keys = [k for k in stats["ours"] if k.startswith("b ")]
+            top = max(keys, key=lambda k: stats["ours"][k])
+            out[f"ch03_ladder_b_{domain}"] = (
+                f"in our {domain} data the factor most determined by the others is {top[2:]} "
+                f"(b = {stats['ours'][top]:.3f}), against b = {stats[ref][top]:.3f} under the {ref} protocol")
+        else:
+            out[f"ch03_ladder_b_{domain}"] = f"the {domain} protocols' data statistics are not yet run"
 
         # Rung (d): the data protocol, with perception.
         both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref)}
