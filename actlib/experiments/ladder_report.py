@@ -205,9 +205,11 @@ def _vs_markov(records: Records, name: str) -> str | None:
     acf, markov = diag_seeds(records, name, "acf"), diag_seeds(records, name, "markov")
     if acf is None or markov is None:
         return None
-    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above (one seed, no spread)",
-            "below": "is below (one seed, no spread)"}[compare(acf, markov)]
-    return f"ACF {verb} Markov (diag {_fmt(acf)} against {_fmt(markov)})"
+    verdict = compare(acf, markov)
+    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above",
+            "below": "is below"}[verdict]
+    spread = "; one seed, no spread" if verdict in ("above", "below") else ""
+    return f"ACF {verb} Markov (diag {_fmt(acf)} against {_fmt(markov)}{spread})"
 
 
 def _shift(change: tuple[float, bool, int] | None, what: str) -> str:
