@@ -32,6 +32,10 @@ and settles the other under the lock, and ``python -m actlib.reproduce`` calls i
 or 2 and changes nothing. Readers take the lock shared, so they never pair a manifest and a file
 from two moments of one write.
 
+The search journals of :mod:`actlib.experiments.tuning` (``data/tuning/*.jsonl``) are append-only
+and grow with every trial: they are not listed in the manifest, and :func:`verify_manifest` checks
+that each of their lines is a JSON object instead.
+
 What is refused
 ---------------
 Every malformed thing is a :class:`ResultIntegrityError` naming its file: a file matching neither
@@ -306,6 +310,36 @@ def _matches(data: bytes, entries) -> bool:
 
 def _is_temporary(path: Path) -> bool:
     return path.name.startswith(".") and path.name.endswith(".tmp")
+
+
+#: Append-only search journals (``data/tuning/*.jsonl``, :mod:`actlib.experiments.tuning`). They
+#: grow with every trial, so they are not listed in the manifest; :func:`verify_manifest` checks
+#: instead that each of their lines is a JSON object.
+JOURNAL_DIR = "tuning"
+
+
+def _is_journal(path: Path) -> bool:
+    return path.suffix == ".jsonl" and path.parent == data_dir() / JOURNAL_DIR and not path.is_symlink()
+
+
+def _journal_problem(path: Path) -> str | None:
+    """Why the journal at ``path`` is damaged (a line that is not a JSON object), or ``None``.
+
+    An unterminated last line is what a killed append leaves; the next run of the study drops it
+    (:func:`actlib.experiments.tuning.run_study`), so it is not a problem here.
+    """
+    text = path.read_bytes()
+    lines = text.split(b"\n")
+    complete = lines if text.endswith(b"\n") else lines[:-1]
+    for number, line in enumerate(complete, 1):
+        if not line.strip():
+            continue
+        try:
+            if not isinstance(json.loads(line), dict):
+                return f"line {number} is not a JSON object"
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            return f"line {number} is not JSON"
+    return None
 
 
 def _is_bookkeeping(path: Path) -> bool:
@@ -696,6 +730,10 @@ def verify_manifest() -> list[str]:
             elif _is_temporary(path):
                 problems.append(f"{relative}: temporary file of an interrupted write; "
                                 f"clean_stale_temporaries() removes it")
+            elif _is_journal(path):
+                problem = _journal_problem(path)
+                if problem is not None:
+                    problems.append(f"{relative}: search journal damaged: {problem}")
             elif not _is_bookkeeping(path) and relative not in manifest.files:
                 problems.append(f"{relative}: present but not in the manifest")
     return problems

@@ -70,6 +70,22 @@ def test_verify_manifest_reports_stray_and_missing_files(data_folder):
     assert any("stray.json" in p for p in problems) and any("missing" in p for p in problems)
 
 
+def test_search_journals_are_checked_line_by_line_not_listed(data_folder):
+    _save()
+    journals = data_folder / "tuning"
+    journals.mkdir()
+    journal = journals / "ch3_grid2d_acf_quick.jsonl"
+    journal.write_text('{"op_code": 0}\n{"op_code": 4}\n{"op_code": 5, "trial')  # a killed append
+    assert results.verify_manifest() == []
+    journal.write_text('{"op_code": 0}\nnot json\n{"op_code": 4}\n')
+    assert any("ch3_grid2d_acf_quick.jsonl" in p and "line 2" in p for p in results.verify_manifest())
+    journal.write_text('{"op_code": 0}\n[1, 2]\n')
+    assert any("line 2 is not a JSON object" in p for p in results.verify_manifest())
+    journal.write_text("{}\n")
+    (journals / "notes.txt").write_text("a stray file in tuning/ is still reported")
+    assert any("notes.txt" in p and "not in the manifest" in p for p in results.verify_manifest())
+
+
 def test_committed_data_matches_its_manifest(monkeypatch):
     monkeypatch.delenv("ACTLIB_DATA")
     assert results.verify_manifest() == []
