@@ -21,7 +21,7 @@ full-mode training (the cells of Chapter 3 and Chapter 4's baselines) saves its 
 minutes to ``$ACTLIB_CACHE/training/`` (:mod:`actlib.training_state`) and a rerun continues from
 it, so an interrupted run loses minutes, not the cell: a 5-seed pixel cell takes longer than a
 sitting. The saved state is deleted once the cell's result is stored. ``--workers N`` runs N cells at once, each in its own
-single-threaded process (on 2 cores, 2 workers). ``--backend ray`` sends the same cells to a Ray
+process pinned to one core (on 2 cores, 2 workers). ``--backend ray`` sends the same cells to a Ray
 cluster instead (``--ray-address``, or a local one of ``--workers`` CPUs; ``pip install 'actlib[ray]'``).
 Either way the results come back to the driving process, which alone writes them and the manifest
 (under a lock, so concurrent runs cannot drop each other's entries).
@@ -211,22 +211,45 @@ def compute_cell(chapter: str, module: str | None, mode: str, domains, methods, 
 
 
 def _single_threaded_xla_flags() -> str:
-    return " ".join(filter(None, (os.environ.get("XLA_FLAGS"), "--xla_cpu_multi_thread_eigen=false",
-                                  "intra_op_parallelism_threads=1")))
+    """``XLA_FLAGS`` with Eigen's own thread pool off (XLA accepts this flag; JAX 0.10.2 silently
+    ignored the ``intra_op_parallelism_threads=1`` we also used to pass, so it is gone)."""
+    return " ".join(filter(None, (os.environ.get("XLA_FLAGS"), "--xla_cpu_multi_thread_eigen=false")))
 
 
-def _single_threaded_worker() -> None:
-    # Read by XLA when the worker's first computation initialises the CPU backend.
+def _one_core_worker(counter, cores: tuple[int, ...]) -> None:
+    """Initialise a local worker process: one core of ``cores`` (round-robin over the workers), and
+    XLA without Eigen's thread pool.
+
+    The flags alone left a "single-threaded" training step spreading its CPU time over five or more
+    threads (read from ``/proc/self/task``). The affinity is set before the worker's first
+    computation creates XLA's CPU backend, which sizes its thread pools by the cores it may use, so
+    the process can never use more than one core (CPU time / wall time <= 1).
+    """
+    with counter.get_lock():
+        index = counter.value
+        counter.value += 1
+    if cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {cores[index % len(cores)]})
     os.environ["XLA_FLAGS"] = _single_threaded_xla_flags()
 
 
+def _allowed_cores() -> tuple[int, ...]:
+    """The cores this process may run on (all of them where the OS cannot say)."""
+    if hasattr(os, "sched_getaffinity"):
+        return tuple(sorted(os.sched_getaffinity(0)))
+    return tuple(range(os.cpu_count() or 1))
+
+
 def _process_pool(tasks: dict, workers: int):
-    """Run ``compute_cell(*args)`` for each ``key: args`` in local processes; yield ``(key, values, error)``."""
+    """Run ``compute_cell(*args)`` for each ``key: args`` in local processes, each pinned to its own
+    core (:func:`_one_core_worker`); yield ``(key, values, error)``."""
     context = multiprocessing.get_context("spawn")
+    counter = context.Value("i", 0)
     with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
-                             initializer=_single_threaded_worker) as pool:
+                             initializer=_one_core_worker, initargs=(counter, _allowed_cores())) as pool:
         futures = {pool.submit(compute_cell, *args): key for key, args in tasks.items()}
-        print(f"{len(futures)} cell(s) on {min(workers, len(tasks))} worker process(es)", flush=True)
+        print(f"{len(futures)} cell(s) on {min(workers, len(tasks))} worker process(es), one core each",
+              flush=True)
         for future in as_completed(futures):
             try:
                 yield futures[future], future.result(), None
@@ -426,7 +449,7 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     manifest stops the run before any cell, never hours into it.
 
     Args:
-        workers: cells run at once, each in its own single-threaded process (1 with the local
+        workers: cells run at once, each in its own process pinned to one core (1 with the local
             backend: in this process, one after the other). With ``backend="ray"`` and no
             ``address``, the size of the local Ray cluster.
         backend: ``"local"`` (this machine's processes) or ``"ray"`` (Ray tasks, see
@@ -540,7 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="rerun cells that are up to date")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--workers", type=_positive_int, default=1,
-                        help="cells run in parallel, one single-threaded process each (default 1); "
+                        help="cells run in parallel, one process pinned to its own core each (default 1); "
                              "with --backend ray, the size of a local Ray cluster")
     parser.add_argument("--backend", choices=BACKENDS, default="local",
                         help="local processes, or Ray tasks (optional extra: pip install 'actlib[ray]')")
