@@ -2,6 +2,7 @@
 is in it (a clone has no ``../shared`` folder beside it)."""
 
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -13,12 +14,26 @@ _SCANNED = ["Makefile", ".ci/run", "README.md", "pyproject.toml", "_config.yml",
 _TEXT_SUFFIXES = {".py", ".md", ".sh", ".yml", ".yaml", ".toml", ".txt", ".cfg", ".js", ""}
 
 
+def _tracked(entry: str) -> list[Path] | None:
+    """The files git tracks under ``entry`` (None where git or the checkout is missing)."""
+    try:
+        listed = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z", "--", entry], capture_output=True,
+                                check=True, timeout=60).stdout.decode().split("\0")
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return [ROOT / name for name in listed if name]
+
+
 def _files():
+    """The repository's own text files: what git tracks (fetched widget scripts, builds and
+    virtual environments are not the repository's), or every file where git is missing."""
     for entry in _SCANNED:
         path = ROOT / entry
-        candidates = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+        candidates = _tracked(entry)
+        if candidates is None:
+            candidates = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
         for candidate in candidates:
-            if candidate.suffix in _TEXT_SUFFIXES and "__pycache__" not in candidate.parts:
+            if candidate.is_file() and candidate.suffix in _TEXT_SUFFIXES and "__pycache__" not in candidate.parts:
                 yield candidate
 
 

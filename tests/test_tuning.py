@@ -134,7 +134,9 @@ def test_study_records_every_trial(reference):
         assert set(trial.params) == set(tuning.SEARCH_SPACES[METHOD])
         assert attrs["config"]["seeds"] == [tuning.TUNING_SEED] and attrs["config"]["steps"] == spec.steps
         assert attrs["config"]["method_config"]["lambda_inv"] == trial.params["lambda_inv"]
-        assert np.isfinite(attrs["final_loss"]) and attrs["wall_s"] >= attrs["cpu_s"] > 0 and attrs["diverged"] is False
+        # CPU time may exceed wall time when XLA uses several threads: both are only positive.
+        assert np.isfinite(attrs["final_loss"]) and attrs["wall_s"] > 0 and attrs["cpu_s"] > 0
+        assert attrs["diverged"] is False
         assert set(trial.intermediate_values) <= set(spec.report_steps)
         if trial.state == optuna.trial.TrialState.COMPLETE:
             assert attrs["steps"] == spec.steps
