@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from actlib.envs import collect, make
 from actlib.envs import _minigrid as mg
+from actlib.envs import collect, make
 from actlib.envs.taxi import DEPOTS, VISGRID_P_RIDING_GIVEN_ON, VISGRID_P_TAXI_ON_PASSENGER
 from actlib.experiments import ladder
 
