@@ -256,3 +256,24 @@ def test_missing_journal_names_the_command(tmp_path):
 def test_slot_seeds_are_distinct():
     seeds = [tuning.slot_seed(seed, slot) for seed in range(4) for slot in range(64)]
     assert len(set(seeds)) == len(seeds)
+
+
+def test_methods_advance_in_turn_never_more_than_a_step_apart(monkeypatch):
+    calls = []
+    monkeypatch.setattr(tuning, "run_study", lambda method, domain, trials, **kw: calls.append((method, trials)))
+    tuning.run_in_turn(["acf", "markov"], DOMAIN, 5, step=2, mode="quick")
+    assert calls == [("acf", 2), ("markov", 2), ("acf", 4), ("markov", 4), ("acf", 5), ("markov", 5)]
+
+
+@pytest.mark.parametrize("methods, kwargs, error, name", [
+    ([], {}, ValueError, "methods"),
+    (["acf", "acf"], {}, ValueError, "twice"),
+    (["acf", "atari"], {}, KeyError, "atari"),
+    (["acf"], {"step": 0}, ValueError, "step"),
+    (["acf"], {"trials": 0}, ValueError, "trials"),
+])
+def test_in_turn_bad_arguments_raise_naming_them(methods, kwargs, error, name, monkeypatch):
+    monkeypatch.setattr(tuning, "run_study", lambda *a, **kw: pytest.fail("ran before checking"))
+    arguments = {"trials": 4, **kwargs}
+    with pytest.raises(error, match=name):
+        tuning.run_in_turn(methods, DOMAIN, arguments.pop("trials"), **arguments)

@@ -53,6 +53,7 @@ Usage::
 
     python -m actlib.experiments.tuning --method acf --domain taxi --trials 16 --mode quick
     python -m actlib.experiments.tuning --method acf --domain taxi --summary   # print the table
+    python -m actlib.experiments.tuning --method acf,markov,gcl,dms,vae --domain taxi --trials 16 --step 2
 
     from actlib.experiments.tuning import best_config, summary
     from actlib.experiments.factorization import make_cell
@@ -98,7 +99,7 @@ from actlib.experiments.factorization import (
 
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
-           "journal_path", "slot_seed", "config_from_params", "run_study", "best_config", "summary",
+           "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
            "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
@@ -588,6 +589,35 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
     return path
 
 
+def run_in_turn(methods: list[str] | tuple[str, ...], domain: str, trials: int, *, step: int = 2,
+                **kwargs) -> list[Path]:
+    """Advance the studies of several ``methods`` on ``domain`` in turn, ``step`` trials at a time.
+
+    Equal effort when a sitting may end at any moment: each round brings every method to the same
+    number of finished trials (``step``, ``2 step``, ... up to ``trials``) before any goes further,
+    so a search stopped midway leaves the methods at most ``step`` trials apart. Resumes like
+    :func:`run_study` (whose keyword arguments ``kwargs`` takes).
+
+    Raises:
+        ValueError: empty ``methods``, a repeated method, ``trials < 1`` or ``step < 1``.
+        KeyError: an unknown method.
+    """
+    methods = list(methods)
+    if not methods:
+        raise ValueError("methods: give at least one method")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"methods: {methods} names a method twice")
+    for method in methods:
+        if method not in SEARCH_SPACES:
+            raise KeyError(f"methods: unknown method {method!r}; known: {sorted(SEARCH_SPACES)}")
+    trials = _check_int("trials", trials, 1)
+    step = _check_int("step", step, 1)
+    paths = []
+    for target in [*range(step, trials, step), trials]:
+        paths = [run_study(method, domain, target, **kwargs) for method in methods]
+    return paths
+
+
 # ---------------------------------------------------------------------------------------------
 # Reading the records
 # ---------------------------------------------------------------------------------------------
@@ -656,20 +686,32 @@ def summary(method: str, domain: str, *, mode: str = "quick", directory: str | P
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: run (or resume) a study, or print its :func:`summary` as JSON."""
+    """Command line: run (or resume) studies, or print their :func:`summary` as JSON.
+
+    ``--method`` takes one method or several separated by commas; several advance in turn,
+    ``--step`` trials at a time (:func:`run_in_turn`).
+    """
     parser = argparse.ArgumentParser(prog="python -m actlib.experiments.tuning", description=__doc__.split("\n")[0])
-    parser.add_argument("--method", required=True, choices=sorted(METHODS))
+    parser.add_argument("--method", required=True,
+                        help=f"one method or several separated by commas, of {', '.join(sorted(METHODS))}")
     parser.add_argument("--domain", required=True, choices=sorted(_ALL_DOMAINS))
     parser.add_argument("--trials", type=int, default=16, help="finished trials wanted (default 16)")
+    parser.add_argument("--step", type=int, default=2,
+                        help="with several methods: trials each advances per turn (default 2)")
     parser.add_argument("--mode", default="quick", help="budget of each trial: quick or full (default quick)")
     parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     parser.add_argument("--directory", default=None, help="journal folder (default data/tuning)")
-    parser.add_argument("--summary", action="store_true", help="print the study's table and exit")
+    parser.add_argument("--summary", action="store_true", help="print the studies' tables and exit")
     args = parser.parse_args(argv)
+    methods = [m.strip() for m in args.method.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        parser.error(f"--method: unknown {unknown or args.method!r}; known: {', '.join(sorted(METHODS))}")
     if not args.summary:
-        run_study(args.method, args.domain, args.trials, mode=args.mode, seed=args.seed, directory=args.directory)
-    table = summary(args.method, args.domain, mode=args.mode, directory=args.directory)
-    print(json.dumps(table, indent=1))
+        run_in_turn(methods, args.domain, args.trials, step=args.step, mode=args.mode, seed=args.seed,
+                    directory=args.directory)
+    tables = [summary(m, args.domain, mode=args.mode, directory=args.directory) for m in methods]
+    print(json.dumps(tables[0] if len(tables) == 1 else tables, indent=1))
     return 0
 
 
