@@ -137,13 +137,25 @@ def test_mlp_joint_fit_equals_plain_loop_over_pairs():
         knn_neighbors=10,
     )
     R = M.r2_matrix(z, s, **kw)
-    opts = M._Opts(**kw)
+    opts = M.RegressorSettings(**kw)
     loop = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             pair = ([np.array([i])], [np.array([j])], np.array([3 * i + j]))
             loop[i, j] = M._pair_r2(z, s, *pair, opts)[0]
     np.testing.assert_allclose(R, loop, atol=1e-5)
+
+
+def test_regressor_settings_defaults_are_the_r2_functions_defaults():
+    import dataclasses
+    import inspect
+
+    want = {f.name: f.default for f in dataclasses.fields(M.RegressorSettings)}
+    for fn in (M.r2_matrix, M.baseline_r2):
+        params = inspect.signature(fn).parameters
+        got = {name: params[name].default for name in want}
+        assert got == want, fn.__name__
+    assert M._Opts is M.RegressorSettings
 
 
 def test_r2_matrix_is_deterministic_given_seed():
