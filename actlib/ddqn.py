@@ -19,7 +19,8 @@ API and put ``"action_mask"`` (``bool [n_options]``) in the ``info`` of ``reset`
 
 The update is one jitted function; the replay buffer is a set of preallocated numpy arrays.
 Training runs ``B`` episodes side by side through a small *batch option environment* protocol
-(:class:`BatchStep`); :class:`GymBatch` adapts any list of Gymnasium option environments to it.
+(:class:`BatchStep`, defined with the environments' option types in :mod:`actlib.envs.options` and
+re-exported here); :class:`GymBatch` adapts any list of Gymnasium option environments to it.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from actlib.envs.options import BatchStep
 from actlib.methods._config import check_config_numbers
 from actlib.metrics import _as_index, _finite
 from actlib.train import _check_positive_int
@@ -259,24 +261,6 @@ class ReplayBuffer:
             raise ValueError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self.size, batch_size)
         return {k: v[index] for k, v in self.data.items()}
-
-
-class BatchStep(NamedTuple):
-    """What a batch option environment's ``step`` returns (``B`` parallel episodes).
-
-    ``next_obs``/``next_mask`` are the states the options ended in (what the replay buffer stores);
-    ``obs``/``mask`` are where the next decision is taken: the same, except for episodes that just
-    ended, which were reset.
-    """
-
-    next_obs: np.ndarray
-    reward: np.ndarray
-    duration: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    next_mask: np.ndarray
-    obs: np.ndarray
-    mask: np.ndarray
 
 
 class GymBatch:

@@ -1,4 +1,6 @@
-"""Datasets of *option* transitions for abstract-model learning (thesis Chapter 5, §5.3–§5.4).
+"""The option-level data types of the environments (thesis Chapter 5, §5.3–§5.4, Algorithm 3).
+
+Datasets of *option* transitions for abstract-model learning:
 
 An option transition is the semi-MDP tuple of §5.3.1: starting in ground state ``s_t`` with
 observation ``x_t``, option ``o_t`` runs for ``κ_t ≥ 1`` low-level steps and ends in ``s_{t+κ}``
@@ -11,17 +13,21 @@ option reached its target before its time limit.
 Antmaze (:mod:`actlib.envs.antmaze`) collectors return; :meth:`OptionTransitions.to_arrays` and
 :meth:`OptionTransitions.from_arrays` round-trip it through :func:`actlib.data.cached_dataset`
 (a plain ``.npz``, no pickles: names are stored as unicode arrays).
+
+:class:`BatchStep` is what a *batch option environment* (``B`` option-level episodes side by side,
+e.g. :class:`actlib.envs.pinball.PinballOptionBatch`) returns from ``step``: arrays ``[B, ...]``
+that :func:`actlib.ddqn.train_ddqn` consumes (``actlib.ddqn`` re-exports it).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["OptionTransitions"]
+__all__ = ["BatchStep", "OptionTransitions"]
 
 _ARRAY_FIELDS = ("obs", "next_obs", "state", "next_state", "option", "reward", "duration",
                  "initiation", "next_initiation", "success", "episode")
@@ -160,3 +166,21 @@ class OptionTransitions:
                    gamma=float(np.asarray(arrays["gamma"])),
                    factor_names=tuple(str(s) for s in np.asarray(arrays["factor_names"]).ravel()),
                    option_names=tuple(str(s) for s in np.asarray(arrays["option_names"]).ravel()))
+
+
+class BatchStep(NamedTuple):
+    """What a batch option environment's ``step`` returns (``B`` parallel episodes).
+
+    ``next_obs``/``next_mask`` are the states the options ended in (what the replay buffer stores);
+    ``obs``/``mask`` are where the next decision is taken: the same, except for episodes that just
+    ended, which were reset.
+    """
+
+    next_obs: np.ndarray
+    reward: np.ndarray
+    duration: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    next_mask: np.ndarray
+    obs: np.ndarray
+    mask: np.ndarray

@@ -62,7 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from actlib.envs._base import non_negative, positive_int
-from actlib.envs.options import OptionTransitions
+from actlib.envs.options import BatchStep, OptionTransitions
 from actlib.metrics import _finite
 
 __all__ = ["PinballLayout", "parse_layout", "load_layout", "LAYOUTS", "physics_step", "step_reward", "capsule_free",
@@ -930,7 +930,7 @@ class PinballOptionBatch:
     """``n_envs`` option-level Pinball episodes at once, with the batch protocol of :func:`actlib.ddqn.train_ddqn`.
 
     ``reset(seed) -> (obs float32 [B, d], mask bool [B, 4])`` and ``step(options int [B]) -> BatchStep``
-    (:class:`actlib.ddqn.BatchStep`); an episode ends when the ball enters ``goal`` (terminated) or
+    (:class:`actlib.envs.options.BatchStep`); an episode ends when the ball enters ``goal`` (terminated) or
     after ``max_options`` options (truncated), and restarts from an exploring start. Observations are
     the flattened noisy pixels (``observation="pixels"``, ``d = obs_size²``) or the state
     (``"state"``, ``d = 4``). Rewards are option returns ``r^γ`` with ``goal_reward`` on entering the goal.
@@ -972,8 +972,6 @@ class PinballOptionBatch:
         return self._observe(self._state), initiation(self.env.layout, self._state, self.env.option_config)
 
     def step(self, options):
-        from actlib.ddqn import BatchStep
-
         e = self.env
         options = _check_options(np.asarray(options))
         if options.shape != (self.n_envs,):
