@@ -10,12 +10,12 @@ Public API (stable names used by the chapters and tests):
   :func:`corrected_r2`, :func:`factorization_scores`, :func:`modularity`, :func:`compactness`,
   :func:`axis_leak`, :func:`mi_matrix`, :func:`iqm_iqr`, :func:`mean_ci95`, :func:`seed_spread`, :func:`nmse`
 * submodules: :mod:`actlib.assets` (external files), :mod:`actlib.results` (cached full runs),
-  :mod:`actlib.planning` (tabular dynamic programming), :mod:`actlib.envs`, :mod:`actlib.nn`,
+  :mod:`actlib.tabular` (tabular dynamic programming), :mod:`actlib.envs`, :mod:`actlib.nn`,
   :mod:`actlib.methods`, :mod:`actlib.viz` (imported on demand: they pull in matplotlib,
   gymnasium or minigrid)
 """
 
-from actlib import assets, planning, results
+from actlib import assets, results, tabular
 from actlib.config import by_mode, mode, seeds
 from actlib.data import (
     MLPMixing,
@@ -48,8 +48,8 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "assets",
-    "planning",
     "results",
+    "tabular",
     "by_mode",
     "mode",
     "seeds",

@@ -13,7 +13,7 @@ import jupytext
 import numpy as np
 import pytest
 
-from actlib import planning
+from actlib import tabular as planning
 
 CHAPTER = Path(__file__).resolve().parents[1] / "chapters" / "ch02_background.md"
 

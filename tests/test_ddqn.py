@@ -16,7 +16,7 @@ from actlib.ddqn import (
     masked_argmax,
     train_ddqn,
 )
-from actlib.planning import value_iteration
+from actlib.tabular import value_iteration
 
 GAMMA = 0.9
 # A 4-state SMDP: state 3 is a terminal goal. Option 0 "walk" moves +1 in 1 step (reward -0.1);

@@ -1,11 +1,11 @@
-"""Tests for actlib.planning: dynamic programming, tabular learners, options, bisimulation."""
+"""Tests for actlib.tabular: dynamic programming, tabular learners, options, bisimulation."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from actlib import planning as pl
+from actlib import tabular as pl
 
 GAMMA = 0.9
 LAYOUT = ("...G", ".#.X", "S...")

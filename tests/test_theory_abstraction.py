@@ -126,7 +126,7 @@ def test_future_state_gap_matches_a_plain_loop():
 
 
 def test_ground_values_match_planning_policy_evaluation_for_label_policies():
-    from actlib.planning import policy_evaluation
+    from actlib.tabular import policy_evaluation
 
     mdp = ab.random_option_mdp(5, 3, 2, seed=4)
     mdp = mdp._replace(duration=np.ones_like(mdp.duration))  # then gamma^kappa = gamma

@@ -56,7 +56,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from actlib.planning import option_models
+from actlib.tabular import option_models
 
 __all__ = [
     "Abstraction",

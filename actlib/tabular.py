@@ -1,5 +1,7 @@
 """Tabular planning and learning on small, fully enumerated MDPs (thesis §2.2–2.4).
 
+Named ``tabular``, not ``planning``: it also learns and abstracts, and §3.4 is experiments.planning.
+
 Every function here is a pure function of numpy arrays (the learners take a seeded
 ``numpy.random.Generator``), so results are exactly reproducible. Shapes use ``S`` for the
 number of states and ``A`` for the number of actions:
