@@ -8,9 +8,9 @@ Table 4.3 on ACF pretrained as in Chapter 3; ``--domains taxi doorkey`` picks th
 Pinball with the MI matrix and planning in imagination against DDQN in the ground MDP, and in full
 mode the Antmaze representation cell; ``--domains pinball antmaze``), ``ch6`` (§6.7: Tables
 6.1-6.2, Taxi with the riding phase, cube-double, cube-triple) and ``all`` (every chapter in
-turn). The cells and runners of ``ch5`` and ``ch6`` live in :mod:`actlib.experiments.camp` and
-:mod:`actlib.experiments.nms`, which expose ``cells(mode, domains, methods)`` and
-``run_cell(cell, progress=...)``. ``--methods`` filters the method names (``nash`` is the Nash-ACF cell;
+turn). Each chapter's cells are :class:`~actlib.experiments.protocol.Run` objects listed by the
+``PLAN`` of its module (:data:`actlib.experiments.protocol.CHAPTER_MODULES`), and this module runs
+them through that protocol alone (``run.execute()``). ``--methods`` filters the method names (``nash`` is the Nash-ACF cell;
 in ``ch3`` full mode, ``checkpoint`` is one ACF seed on Taxi and on DoorKey whose encoder is stored in
 ``data/checkpoints/`` for the traversals of Figs. 3.3-3.4).
 
@@ -41,7 +41,6 @@ with its remedy, and a run first clears what killed writes left and checks that 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import multiprocessing
 import os
@@ -53,96 +52,22 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, NamedTuple
 
 from actlib.config import ENV_VAR, MODES, check_mode
+from actlib.experiments.protocol import CHAPTER_MODULES, Run, chapter_plan, chapters
 from actlib.results import (
     ManifestError,
     ResultIntegrityError,
     check_store,
-    load_result,
+    lookup,
     provenance,
     save_checkpoint,
     save_result,
 )
 
-#: Chapters whose experiments live in their own module (``cells`` and ``run_cell`` functions).
-CHAPTER_MODULES = {"ch5": "actlib.experiments.camp", "ch6": "actlib.experiments.nms"}
-CHAPTERS = ("ch3", "ch4", *CHAPTER_MODULES)
-#: Domains whose full run also stores one ACF encoder (``--methods checkpoint``) for Figs. 3.3-3.4.
-CHECKPOINT_DOMAINS = ("taxi", "doorkey")
-#: Chapter 3 domains of Table 4.3 (§4.6.5): Nash-ACF adapters on ACF pretrained as in Chapter 3.
-TABLE_4_3_DOMAINS = ("taxi", "doorkey")
-#: Baselines of §4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
-CH4_BASELINES = ("gcl", "markov", "dms", "vae")
+CHAPTERS = chapters()
 
 
-def _ch3_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
-    from actlib.experiments.factorization import ACF_ABLATIONS, DOMAINS, METHODS, make_cell
-
-    for domain in domains or DOMAINS:
-        for method in methods or METHODS:
-            if method != "checkpoint":
-                yield make_cell(domain, method, mode=mode)
-    # Table 3.3: the ACF ablations on DoorKey.
-    if "doorkey" in (domains or DOMAINS) and "acf" in (methods or METHODS):
-        for ablation in ACF_ABLATIONS:
-            yield make_cell("doorkey", "acf", mode=mode, ablation=ablation)
-    # Figs. 3.3-3.4: one ACF seed per pixel domain, its encoder stored for the traversals.
-    if mode == "full" and (methods is None or "checkpoint" in methods):
-        for domain in CHECKPOINT_DOMAINS:
-            if domain in (domains or DOMAINS):
-                yield make_cell(domain, "acf", mode=mode, seeds=(0,), checkpoint=True)
-
-
-def _ch4_cells(mode: str, domains: Iterable[str] | None, methods: Iterable[str] | None):
-    from actlib.experiments.factorization import DOMAINS, TOY_DBN_DOMAINS, make_cell
-    from actlib.experiments.nash import make_nash_cell
-
-    wanted = tuple(methods or ("nash", *CH4_BASELINES))
-    chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
-    if "nash" in wanted:  # the Nash-ACF cells first: they give ACF and every adapter variant
-        for domain in chosen:
-            # Table 4.3 (a Chapter 3 domain): the A+T adapter only.
-            variants = ("nash_at",) if domain in DOMAINS else None
-            yield make_nash_cell(domain, mode=mode, variants=variants)
-    for domain in chosen:
-        if domain in DOMAINS:
-            continue
-        for method in wanted:
-            if method != "nash":
-                yield make_cell(domain, method, mode=mode)
-
-
-def _chapter_module(chapter: str):
-    return importlib.import_module(CHAPTER_MODULES[chapter])
-
-
-def _cells(chapter: str, mode: str, domains, methods) -> list:
-    if chapter == "ch3":
-        return list(_ch3_cells(mode, domains, methods))
-    if chapter == "ch4":
-        return list(_ch4_cells(mode, domains, methods))
-    return list(_chapter_module(chapter).cells(mode, domains=domains, methods=methods))
-
-
-def _run_any(chapter: str, cell, progress: bool, resume: bool = False):
-    """Run one cell; ``resume``: a factorization cell saves and resumes its training
-    (:func:`actlib.experiments.factorization.training_state`)."""
-    if chapter in CHAPTER_MODULES:
-        return _chapter_module(chapter).run_cell(cell, progress=progress)
-    from actlib.experiments.nash import NashCell, run_nash_cell
-
-    if isinstance(cell, NashCell):
-        return run_nash_cell(cell, progress=progress)
-    from actlib.experiments.factorization import run_cell
-
-    return run_cell(cell, progress=progress, resume=resume)
-
-
-def _remove_training_state(cell) -> None:
-    """Delete a stored cell's saved training, if it has one (its result now holds what it made)."""
-    from actlib.experiments.factorization import FactorizationCell, training_state
-
-    if isinstance(cell, FactorizationCell):
-        training_state(cell).remove()
+def _cells(chapter: str, mode: str, domains, methods) -> list[Run]:
+    return list(chapter_plan(chapter).runs(mode, domains, methods))
 
 
 def _first(value):
@@ -158,31 +83,18 @@ def _summary_line(values) -> dict:
             if isinstance(_first(v), (int, float))}
 
 
-def _stored_status(name: str, config_hash: str) -> tuple[str, dict | None]:
-    """``("stored" | "stale" | "missing", record)``: whether ``name`` is stored with ``config_hash``.
-
-    A record that fails its checksum is ``"stale"`` (rerun, never trusted) and comes back as ``None``.
-    """
-    try:
-        record = load_result(name)
-    except FileNotFoundError:
-        return "missing", None
-    except ManifestError:  # the whole store is in question: never a reason to rerun a cell
-        raise
-    except ResultIntegrityError as error:
-        print(f"  {name}: stored result is not trustworthy ({error}); rerunning", file=sys.stderr)
-        return "stale", None
-    current = record.get("config", {}).get("config_hash") == config_hash
-    return ("stored" if current else "stale"), record
+def _stored_status(run: Run, mode: str) -> tuple[str, dict | None]:
+    """``("stored" | "stale" | "missing", record)`` (:func:`actlib.results.lookup`); a record that
+    fails its checksum is ``"stale"`` (rerun, never trusted) and comes back as ``None``."""
+    found = lookup(run, mode)
+    if found.problem is not None:
+        print(f"  {found.name}: stored result is not trustworthy ({found.problem}); rerunning", file=sys.stderr)
+    return found.status, found.record
 
 
-def _result_name(cell, mode: str) -> str:
-    return cell.name if mode == "full" else f"{cell.name}_quick"
-
-
-def _store(chapter: str, mode: str, cell, values: dict, origin: dict) -> tuple[str, float, dict]:
+def _store(chapter: str, mode: str, cell: Run, values: dict, origin: dict) -> tuple[str, float, dict]:
     """Write one finished cell's result (in this process); returns ``(name, seconds, summary)``."""
-    name = _result_name(cell, mode)
+    name = cell.result_name(mode)
     config = {**cell.as_config(), "config_hash": cell.config_hash, "mode": mode}
     checkpoint = values.pop("checkpoint", None)
     if checkpoint is not None:  # arrays, stored beside the result (actlib.results.save_checkpoint)
@@ -195,19 +107,18 @@ def _store(chapter: str, mode: str, cell, values: dict, origin: dict) -> tuple[s
     return name, float(values["timing_s"]["total"]), _summary_line(values)
 
 
-def compute_cell(chapter: str, module: str | None, mode: str, domains, methods, name: str,
+def compute_cell(chapter: str, module: str, mode: str, domains, methods, name: str,
                  resume: bool = False) -> dict:
     """Rebuild ``chapter``'s cells and run the one whose result is called ``name``; return its values.
 
     This is what a worker runs, wherever it is (a local process or a Ray task on another machine):
     it needs only the installed library, and writes no result (with ``resume``, only its training
-    state in the cache). ``module`` overrides the chapter's experiment module (``CHAPTER_MODULES``),
-    so that a worker imports the same code as the driver.
+    state in the cache). ``module`` is the module holding the chapter's plan in the driver
+    (:data:`actlib.experiments.protocol.CHAPTER_MODULES`), so that a worker imports the same code.
     """
-    if module is not None:
-        CHAPTER_MODULES[chapter] = module
-    cell = next(c for c in _cells(chapter, mode, domains, methods) if _result_name(c, mode) == name)
-    return _run_any(chapter, cell, progress=False, resume=resume)
+    CHAPTER_MODULES[chapter] = module
+    cell = next(c for c in _cells(chapter, mode, domains, methods) if c.result_name(mode) == name)
+    return cell.execute(progress=False, resume=resume)
 
 
 def _single_threaded_xla_flags() -> str:
@@ -322,19 +233,8 @@ class _Part(NamedTuple):
 
 def _known_names(chapter: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``(domains, methods)``: the names that select ``chapter``'s cells."""
-    from actlib.experiments.factorization import DOMAINS, METHODS, TOY_DBN_DOMAINS
-
-    if chapter == "ch3":
-        return tuple(DOMAINS), (*METHODS, "checkpoint")
-    if chapter == "ch4":
-        return (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS), ("nash", *CH4_BASELINES)
-    if chapter == "ch5":
-        from actlib.experiments import camp
-
-        return (*camp.DOMAINS, "antmaze"), tuple(camp.METHODS)  # camp.cells also takes antmaze
-    from actlib.experiments import nms
-
-    return tuple(nms.DOMAINS), ("nms",)  # nms.cells runs every method of its table
+    plan = chapter_plan(chapter)
+    return plan.domains, plan.methods
 
 
 def _asked(kind: str, names: Sequence[str] | None) -> tuple[str, ...] | None:
@@ -374,11 +274,11 @@ def _plan(chapter: str, mode: str, domains, methods) -> list[_Part]:
                for index, asked in enumerate((domains, methods))]
         if () not in own:  # under "all", a chapter with none of the names asked has no cell
             parts.append(_Part(each, *own, _cells(each, mode, *own)))
-    names = [_result_name(cell, mode) for part in parts for cell in part.cells]
+    names = [cell.result_name(mode) for part in parts for cell in part.cells]
     if filtered and not names:
         hint = ""
         if domains is not None and methods is not None:  # say what the domains alone select
-            alone = [_result_name(cell, mode) for part in _plan(chapter, mode, domains, None)
+            alone = [cell.result_name(mode) for part in _plan(chapter, mode, domains, None)
                      for cell in part.cells]
             hint = f"; {_selection(chapter, domains, None)} selects {', '.join(alone) or 'no cell either'}"
         raise PlanError(f"{_selection(chapter, domains, methods)} selects no cell in {mode} mode{hint} "
@@ -406,24 +306,19 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
     rows = []
     for part in parts:
         for cell in part.cells:
-            name = _result_name(cell, mode)
-            status, record = _stored_status(name, cell.config_hash)
+            name = cell.result_name(mode)
+            status, record = _stored_status(cell, mode)
             row: dict[str, Any] = {"chapter": part.chapter, "name": name, "status": status}
             if record is not None:
                 row.update(wall_time_s=float(record["wall_time_s"]),
                            created_utc=record.get("provenance", {}).get("created_utc"))
-            if status != "stored" and mode == "full":
-                saved = _saved_training_steps(cell)
+            state = cell.training_state()
+            if status != "stored" and mode == "full" and state is not None:
+                saved = state.saved_steps()
                 if saved is not None:
                     row.update(saved_step=saved, steps=int(cell.steps))
             rows.append(row)
     return rows
-
-
-def _saved_training_steps(cell) -> int | None:
-    from actlib.experiments.factorization import FactorizationCell, training_state
-
-    return training_state(cell).saved_steps() if isinstance(cell, FactorizationCell) else None
 
 
 def _print_plan(rows: list[dict]) -> None:
@@ -486,8 +381,8 @@ def _run_part(part: _Part, mode: str, *, force: bool, progress: bool, workers: i
     started = time.perf_counter()
     pending = []
     for index, cell in enumerate(cells, 1):
-        name = _result_name(cell, mode)
-        if not force and _stored_status(name, cell.config_hash)[0] == "stored":
+        name = cell.result_name(mode)
+        if not force and _stored_status(cell, mode)[0] == "stored":
             print(f"[{index}/{len(cells)}] {name}: up to date, skipped")
         else:
             pending.append(cell)
@@ -497,7 +392,9 @@ def _run_part(part: _Part, mode: str, *, force: bool, progress: bool, workers: i
 
     def store(cell, values: dict, origin: dict) -> None:
         name, seconds, summary = _store(chapter, mode, cell, values, origin)
-        _remove_training_state(cell)
+        state = cell.training_state()
+        if state is not None:  # the stored result now holds what the saved training made
+            state.remove()
         written.append(name)
         print(f"    {name} done in {seconds:.0f} s: {json.dumps(summary)} "
               f"[{len(written)}/{len(pending)} run, {time.perf_counter() - started:.0f} s elapsed]",
@@ -505,14 +402,13 @@ def _run_part(part: _Part, mode: str, *, force: bool, progress: bool, workers: i
 
     if backend == "local" and workers == 1:
         for cell in pending:
-            steps = getattr(cell, "steps", None) or getattr(getattr(cell, "pretrain", None), "steps", "?")
-            print(f"{_result_name(cell, mode)}: running {len(cell.seeds)} seed(s), {steps} steps")
+            print(f"{cell.result_name(mode)}: running {cell.budget}")
             origin = provenance()
-            store(cell, _run_any(chapter, cell, progress, resume), origin)
+            store(cell, cell.execute(progress=progress, resume=resume), origin)
     elif pending:
         origin = provenance()  # of the code this process sent out
-        by_name = {_result_name(cell, mode): cell for cell in pending}
-        tasks = {name: (chapter, CHAPTER_MODULES.get(chapter), mode, domains, methods, name, resume)
+        by_name = {cell.result_name(mode): cell for cell in pending}
+        tasks = {name: (chapter, CHAPTER_MODULES[chapter], mode, domains, methods, name, resume)
                  for name in by_name}
         finished = (_process_pool(tasks, workers) if backend == "local"
                     else _ray_cluster(tasks, workers, address))

@@ -73,7 +73,7 @@ import numpy as np
 from actlib._io import load_npz, npz_bytes, sha256_bytes
 
 __all__ = ["ResultIntegrityError", "ManifestError", "data_dir", "provenance", "save_result",
-           "load_result", "verify_manifest", "check_store", "clean_stale_temporaries", "result_path",
+           "load_result", "Lookup", "lookup", "verify_manifest", "check_store", "clean_stale_temporaries", "result_path",
            "checkpoint_path", "save_checkpoint", "load_checkpoint"]
 
 ENV_DATA = "ACTLIB_DATA"
@@ -583,6 +583,45 @@ def load_result(name: str, *, regenerate_hint: str | None = None) -> dict[str, A
         raise ResultIntegrityError(f"{path} is registered but is not a result record: {problem}; "
                                    f"restore it from git or regenerate it with: {hint}")
     return record
+
+
+class Lookup(NamedTuple):
+    """What :func:`lookup` found for a run: ``status`` and, unless missing or untrusted, the record.
+
+    ``status``: ``"stored"`` (made with the run's current config hash), ``"stale"`` (made with
+    another one, or failing its checksum: then ``record`` is None and ``problem`` says why) or
+    ``"missing"`` (never stored).
+    """
+
+    name: str
+    status: str
+    record: dict[str, Any] | None = None
+    problem: str | None = None
+
+    @property
+    def values(self) -> dict[str, Any] | None:
+        """The stored values when the record is current, else None."""
+        return self.record["values"] if self.status == "stored" else None
+
+
+def lookup(run, mode: str) -> Lookup:
+    """Whether ``run`` (an :class:`actlib.experiments.protocol.Run`) has a current result in ``mode``.
+
+    Reads ``data/results/<run.result_name(mode)>.json`` and compares its config hash with
+    ``run.config_hash``. A record failing its checksum or format is ``"stale"`` (to rerun, never
+    trusted). A broken manifest is never a reason to rerun: :class:`ManifestError` propagates.
+    """
+    name = run.result_name(mode)
+    try:
+        record = load_result(name)
+    except FileNotFoundError:
+        return Lookup(name, "missing")
+    except ManifestError:
+        raise
+    except ResultIntegrityError as error:
+        return Lookup(name, "stale", problem=str(error))
+    current = record.get("config", {}).get("config_hash") == run.config_hash
+    return Lookup(name, "stored" if current else "stale", record)
 
 
 # --------------------------------------------------------------------------------------------

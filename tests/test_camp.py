@@ -178,15 +178,15 @@ def test_pixel_inputs_and_config_validation():
 def test_experiment_cells_and_curve_arrays():
     from actlib.experiments import camp as ch5
 
-    assert [c.name for c in ch5.cells("quick")] == ["ch5_pinball_camp"]
-    full = ch5.cells("full")
+    assert [c.name for c in ch5.runs("quick")] == ["ch5_pinball_camp"]
+    full = ch5.runs("full")
     assert [c.name for c in full] == ["ch5_pinball_camp", "ch5_antmaze_camp"]
     assert all(len(c.seeds) == 3 for c in full)
     assert ch5.make_cell(mode="quick").config_hash != ch5.make_cell(mode="full").config_hash
     with pytest.raises(KeyError):
-        ch5.cells("quick", domains=["mars"])
+        ch5.runs("quick", domains=["mars"])
     with pytest.raises(KeyError):
-        ch5.cells("quick", methods=["dreamer"])
+        ch5.runs("quick", methods=["dreamer"])
     fake = {"curves": [[{"camp": [(10, 0.0), (20, 1.0)], "ddqn": [(1, 0.5), (2, 0.5)]},
                         {"camp": [(30, 1.0), (40, 1.0)], "ddqn": [(3, 0.0), (4, 1.0)]}]]}
     c = ch5.curve_arrays(fake)

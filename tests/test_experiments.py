@@ -6,7 +6,14 @@ import jax
 import pytest
 
 from actlib import reproduce
-from actlib.experiments import factorization
+from actlib.experiments import factorization, nash
+
+
+def _only(monkeypatch, *cells, module=factorization):
+    """Make ``module``'s chapter plan list ``cells`` alone."""
+    import dataclasses
+
+    monkeypatch.setattr(module, "PLAN", dataclasses.replace(module.PLAN, runs=lambda mode, domains, methods: list(cells)))
 
 
 def _tiny(**overrides):
@@ -46,7 +53,7 @@ def test_reproduce_resumes_and_reruns_on_config_change(monkeypatch, tmp_path):
     monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
     calls = []
     cell = _tiny()
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
     real_run = factorization.run_cell
 
     def counting_run(c, progress=True, resume=False):
@@ -59,42 +66,37 @@ def test_reproduce_resumes_and_reruns_on_config_change(monkeypatch, tmp_path):
     stored = json.loads((tmp_path / "results" / "ch3_grid2d_acf_quick.json").read_text())
     assert stored["config"]["config_hash"] == cell.config_hash and stored["seeds"] == [0]
     cell = _tiny(steps=21)                                                    # config changed
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
     assert reproduce.run("ch3", mode="quick", progress=False) == ["ch3_grid2d_acf_quick"]
     assert [resume for _, resume in calls] == [False, False]  # only full-mode training is saved
     with pytest.raises(KeyError, match="unknown chapter"):
         reproduce.run("ch9", mode="quick")
 
 
-def test_reproduce_runs_a_chapter_module_and_all(monkeypatch, tmp_path):
-    """ch5/ch6 delegate to a module with cells() and run_cell(); "all" visits every chapter."""
+def test_reproduce_runs_any_run_of_a_chapter_plan_and_all(monkeypatch, tmp_path):
+    """reproduce knows runs only through the protocol (name, config hash, execute); "all" visits
+    every chapter."""
     import dataclasses
-    import types
 
-    from actlib.data import config_hash
+    from actlib.experiments import camp
+    from actlib.experiments.protocol import Run
 
     @dataclasses.dataclass(frozen=True)
-    class FakeCell:
+    class FakeRun(Run):
         name: str = "ch5_fake"
         seeds: tuple = (0,)
         steps: int = 3
 
-        def as_config(self):
-            return {"name": self.name, "steps": self.steps}
+        def execute(self, *, progress=True, resume=False):
+            return {"timing_s": {"total": 0.1}, "summary": {"success": [0.5, 0.1]}}
 
-        @property
-        def config_hash(self):
-            return config_hash(self.as_config())
-
-    fake = types.SimpleNamespace(
-        cells=lambda mode, domains=None, methods=None: [FakeCell()],
-        run_cell=lambda cell, progress=True: {"timing_s": {"total": 0.1}, "summary": {"success": [0.5, 0.1]}},
-    )
     monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
-    monkeypatch.setattr(reproduce, "_chapter_module", lambda chapter: fake)
+    _only(monkeypatch, FakeRun(), module=camp)
     assert reproduce.run("ch5", mode="quick", progress=False) == ["ch5_fake_quick"]
     stored = json.loads((tmp_path / "results" / "ch5_fake_quick.json").read_text())
     assert stored["values"]["summary"]["success"] == [0.5, 0.1]
+    assert stored["config"] == {"name": "ch5_fake", "seeds": [0], "steps": 3,
+                                "config_hash": FakeRun().config_hash, "mode": "quick"}
     visited = []
     monkeypatch.setattr(reproduce, "_cells", lambda chapter, *args: visited.append(chapter) or [])
     assert reproduce.run("all", mode="quick", progress=False) == []
@@ -150,11 +152,11 @@ def test_nash_cell_rejects_bad_settings():
 
 
 def test_chapter_4_cells_put_the_nash_cells_first_and_table_4_3_uses_the_full_adapter_only():
-    cells = list(reproduce._ch4_cells("quick", None, None))
+    cells = list(nash.runs("quick", None, None))
     names = [c.name for c in cells]
     assert names[:7] == [f"ch4_{d}_nash" for d in (*factorization.TOY_DBN_DOMAINS, "taxi", "doorkey")]
-    assert len(names) == 5 * (1 + len(reproduce.CH4_BASELINES)) + 2  # Table 4.3: Nash cells only
-    taxi = list(reproduce._ch4_cells("quick", ["taxi"], None))
+    assert len(names) == 5 * (1 + len(nash.BASELINES)) + 2  # Table 4.3: Nash cells only
+    taxi = list(nash.runs("quick", ["taxi"], None))
     assert [c.name for c in taxi] == ["ch4_taxi_nash"] and taxi[0].variants == ("nash_at",)
 
 
@@ -173,7 +175,7 @@ def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3()
     assert set(thesis_numbers.TABLE_3_3) == {"full", *factorization.ACF_ABLATIONS}
     with pytest.raises(KeyError, match="unknown ablation"):
         factorization.make_cell("doorkey", "acf", ablation="no_everything")
-    names = [c.name for c in reproduce._ch3_cells("full", ["doorkey"], ["acf"])]
+    names = [c.name for c in factorization.runs("full", ["doorkey"], ["acf"])]
     assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]
 
 
@@ -188,7 +190,7 @@ def test_checkpoint_cell_stores_an_encoder_that_reloads_bit_for_bit(monkeypatch,
     assert _tiny().config_hash == factorization.make_cell(  # plain cells keep their hashes
         "grid2d", "acf", mode="quick", n_train=400, n_eval=300, steps=20, batch_size=32,
         checkpoint=False).config_hash
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
     assert reproduce.run("ch3", mode="full", progress=False) == ["ch3_grid2d_acf_checkpoint"]
     record = json.loads((tmp_path / "results" / "ch3_grid2d_acf_checkpoint.json").read_text())
     assert "checkpoint" not in record["values"] and record["values"]["n_actions"] >= 1
@@ -212,13 +214,13 @@ def test_checkpoint_cells_are_full_mode_only_and_selected_by_name():
 def test_dry_run_plan_tells_stored_stale_and_missing_cells_apart(monkeypatch, tmp_path, capsys):
     monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
     cell = _tiny()
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
     assert [r["status"] for r in reproduce.plan("ch3", mode="quick")] == ["missing"]
     reproduce.run("ch3", mode="quick", progress=False)
     (row,) = reproduce.plan("ch3", mode="quick")
     assert row["status"] == "stored" and row["wall_time_s"] > 0 and row["name"] == "ch3_grid2d_acf_quick"
     cell = _tiny(steps=21)
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
     assert [r["status"] for r in reproduce.plan("ch3", mode="quick")] == ["stale"]
     assert reproduce.main(["ch3", "--mode", "quick", "--dry-run"]) == 0
     assert "0/1 cell(s) stored and current" in capsys.readouterr().out
@@ -238,7 +240,7 @@ def test_an_interrupted_full_run_resumes_its_training_and_stores_what_an_uninter
     monkeypatch.setattr(factorization, "training_state", lambda cell: TrainingState(
         states / f"{cell.name}.npz", tag=cell.config_hash, save_every_s=0))  # save after every chunk
     cell = _tiny(mode="full", seeds=(0, 1))
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    _only(monkeypatch, cell)
 
     original, saves = TrainingState.save, []
 

@@ -116,18 +116,18 @@ def test_config_checks():
 
 def test_chapter6_cells_protocol():
     """The reproduce protocol of actlib.experiments.nms: names, hashes, modes, bad input."""
-    from actlib.experiments.nms import CubeCell, TaxiPhaseCell, cells
+    from actlib.experiments.nms import CubeCell, TaxiPhaseCell, runs
 
-    quick, full = cells("quick"), cells("full")
+    quick, full = runs("quick"), runs("full")
     assert [c.name for c in quick] == ["ch6_taxi_nms", "ch6_cube_double_nms"]
     assert [c.name for c in full] == ["ch6_taxi_nms", "ch6_cube_double_nms", "ch6_cube_triple_nms"]
     assert isinstance(quick[0], TaxiPhaseCell) and isinstance(quick[1], CubeCell)
     assert quick[1].config_hash != full[1].config_hash
-    assert quick[1].config_hash == cells("quick", domains=["cube-double"])[0].config_hash
+    assert quick[1].config_hash == runs("quick", domains=["cube-double"])[0].config_hash
     assert all(len(c.seeds) >= 1 and c.steps > 0 and "timing" not in c.as_config() for c in full)
     with pytest.raises(KeyError):
-        cells("quick", domains=["pinball"])
+        runs("quick", domains=["pinball"])
     with pytest.raises(KeyError):
-        cells("quick", methods=["gcl"])
+        runs("quick", methods=["gcl"])
     with pytest.raises(KeyError):
         CubeCell("cube-single", (0,), 10, 10, (1,), 1)

@@ -314,12 +314,12 @@ def test_quick_library_pipeline_runs_with_sockets_blocked(monkeypatch):
 # --------------------------------------------------------------------------------------------
 
 _FAKE_CHAPTER = textwrap.dedent('''
-    """A two-cell chapter whose second cell blocks until killed (for the interruption test)."""
+    """A two-run chapter whose second run blocks until killed (for the interruption test)."""
     import dataclasses, os, time
-    from actlib.data import config_hash
+    from actlib.experiments.protocol import ChapterPlan, Run
 
     @dataclasses.dataclass(frozen=True)
-    class Cell:
+    class FakeRun(Run):
         name: str
         seeds: tuple = (0,)
         steps: int = 1
@@ -327,24 +327,21 @@ _FAKE_CHAPTER = textwrap.dedent('''
         def as_config(self):
             return {"name": self.name}
 
-        @property
-        def config_hash(self):
-            return config_hash(self.as_config())
+        def execute(self, *, progress=True, resume=False):
+            if self.name == "ch5_second" and os.environ.get("FAKE_BLOCK") == "1":
+                print("SECOND-STARTED", flush=True)
+                time.sleep(600)
+            return {"timing_s": {"total": 0.0}, "summary": {"x": 1.0}}
 
-    def cells(mode, domains=None, methods=None):
-        return [Cell("ch5_first"), Cell("ch5_second")]
-
-    def run_cell(cell, progress=True):
-        if cell.name == "ch5_second" and os.environ.get("FAKE_BLOCK") == "1":
-            print("SECOND-STARTED", flush=True)
-            time.sleep(600)
-        return {"timing_s": {"total": 0.0}, "summary": {"x": 1.0}}
+    PLAN = ChapterPlan("ch5", domains=("pinball",), methods=("camp",),
+                       runs=lambda mode, domains=None, methods=None: [FakeRun("ch5_first"), FakeRun("ch5_second")])
 ''')
 
 _DRIVER = textwrap.dedent('''
     import sys
     from actlib import reproduce
-    reproduce.CHAPTER_MODULES["ch5"] = "fake_chapter"
+    from actlib.experiments import protocol
+    protocol.CHAPTER_MODULES["ch5"] = "fake_chapter"
     backend = sys.argv[2] if len(sys.argv) > 2 else "local"
     reproduce.run("ch5", mode="quick", progress=False, workers=int(sys.argv[1]), backend=backend)
 ''')

@@ -1,8 +1,9 @@
 """python -m actlib.reproduce checks its whole plan, its mode, its arguments and the results store
 before the first cell runs (issue 22): a bad name or a damaged manifest must never surface hours
-into a run, nor rerun and overwrite stored cells. No test here trains anything: ``_run_any`` is
-replaced by a recorder that returns placeholder values at once."""
+into a run, nor rerun and overwrite stored cells. No test here trains anything: every run type's
+``execute`` is replaced by a recorder that returns placeholder values at once."""
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -26,11 +27,13 @@ def ran(monkeypatch, tmp_path):
     monkeypatch.delenv("ACTBOOK_MODE", raising=False)
     names = []
 
-    def record(chapter, cell, progress, resume=False):
+    def record(cell, *, progress=True, resume=False):
         names.append(cell.name)
         return {"timing_s": {"total": 1.0}, "summary": {"diag": [0.5, 0.1]}}
 
-    monkeypatch.setattr(reproduce, "_run_any", record)
+    for chapter in reproduce.CHAPTERS:  # every run type of every chapter
+        for run in (*reproduce._cells(chapter, "quick", None, None), *reproduce._cells(chapter, "full", None, None)):
+            monkeypatch.setattr(type(run), "execute", record)
     return names
 
 
@@ -168,7 +171,7 @@ def test_a_run_first_clears_what_killed_writes_left(ran, monkeypatch, capsys):
     stale.write_text("{")
     os.utime(stale, (time.time() - 3600, time.time() - 3600))
     cell = factorization.make_cell("grid2d", "acf", mode="quick")
-    monkeypatch.setattr(reproduce, "_ch3_cells", lambda mode, domains, methods: [cell])
+    monkeypatch.setattr(factorization, "PLAN", dataclasses.replace(factorization.PLAN, runs=lambda *args: [cell]))
     assert reproduce.run("ch3", mode="quick", progress=False) == ["ch3_grid2d_acf_quick"]
     assert "removed results/.ch3_grid2d_acf_quick.json.x1y2.tmp" in capsys.readouterr().out
     assert not stale.exists() and results.verify_manifest() == []

@@ -37,14 +37,14 @@ import numpy as np
 
 from actlib.abstract_mdp import LatentBatchEnv, LatentGoal, abstract_state
 from actlib.config import Mode, by_mode, check_mode
-from actlib.data import config_hash
 from actlib.ddqn import BatchStep, DDQNConfig, ddqn, evaluate, train_ddqn
+from actlib.experiments.protocol import ChapterPlan, Run
 from actlib.methods.camp import CAMPConfig, camp, camp_batches
 from actlib.metrics import mi_matrix
 from actlib.train import fit
 
 __all__ = ["AntmazeCell", "run_antmaze_cell", "CAMPCell", "DOMAINS", "METHODS", "THESIS_FIG_5_3", "THESIS_FIG_5_2", "PinballOptionBatch", "curve_arrays",
-           "TupleBatch", "cells", "make_cell", "run_cell", "pinball_goals"]
+           "TupleBatch", "runs", "PLAN", "make_cell", "run_cell", "pinball_goals"]
 
 DOMAINS = ("pinball",)
 METHODS = ("camp",)
@@ -59,26 +59,16 @@ THESIS_FIG_5_3 = {"pinball": {"goals": 8, "seeds": 5,
 THESIS_FIG_5_2 = {"pinball": "only the position rows (x, y) have high MI"}
 
 
-class _CellRecord:
-    """What :mod:`actlib.reproduce` reads from a Chapter 5 cell: its training steps, its
-    JSON-able config and the hash that says whether a stored result is current."""
+class _CAMPRun(Run):
+    """A Chapter 5 run: its size is CAMP's training steps."""
 
     @property
     def steps(self) -> int:
         return self.camp_steps
 
-    def as_config(self) -> dict[str, Any]:
-        config = dataclasses.asdict(self)
-        config["seeds"] = list(self.seeds)
-        return config
-
-    @property
-    def config_hash(self) -> str:
-        return config_hash(self.as_config())
-
 
 @dataclasses.dataclass(frozen=True)
-class CAMPCell(_CellRecord):
+class CAMPCell(_CAMPRun):
     """One Chapter 5 experiment: dataset, CAMP training, MI matrix and planning curves.
 
     Attributes:
@@ -142,6 +132,10 @@ class CAMPCell(_CellRecord):
     def name(self) -> str:
         return f"ch5_{self.domain}_camp"
 
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """:func:`run_cell` (not resumable: ``resume`` is ignored)."""
+        return run_cell(self, progress=progress)
+
 
 def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Sequence[int] | None = None,
               **overrides) -> CAMPCell:
@@ -166,8 +160,9 @@ def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Seque
     return CAMPCell(domain=domain, **budget)
 
 
-def cells(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[CAMPCell]:
-    """Cells of ``python -m actlib.reproduce ch5`` (one per domain; ``methods`` may only name ``camp``)."""
+def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[_CAMPRun]:
+    """Chapter 5's runs (``python -m actlib.reproduce ch5``): one per domain, Antmaze in full mode
+    only unless asked for (``methods`` may only name ``camp``)."""
     unknown = [m for m in (methods or ()) if m not in METHODS]
     if unknown:
         raise KeyError(f"unknown Chapter 5 methods {unknown}; known: {METHODS}")
@@ -179,13 +174,16 @@ def cells(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str
             for d in chosen]
 
 
+PLAN = ChapterPlan("ch5", domains=(*DOMAINS, "antmaze"), methods=METHODS, runs=runs)
+
+
 def _seeds(mode: Mode | None) -> tuple[int, ...]:
     """Seeds of every Chapter 5 cell: 1 in quick mode, 3 in full mode (``None``: the current mode)."""
     return by_mode((0,), (0, 1, 2), current=mode)
 
 
 @dataclasses.dataclass(frozen=True)
-class AntmazeCell(_CellRecord):
+class AntmazeCell(_CAMPRun):
     """Antmaze representation cell (Figs. 5.1 and 5.2b): CAMP on the 29-d state, MI matrix and MDS.
 
     No planning is run on Antmaze here. The option dataset is
@@ -213,6 +211,10 @@ class AntmazeCell(_CellRecord):
     @property
     def name(self) -> str:
         return "ch5_antmaze_camp"
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """:func:`run_antmaze_cell` (not resumable: ``resume`` is ignored)."""
+        return run_antmaze_cell(self, progress=progress)
 
 
 def run_antmaze_cell(cell: AntmazeCell, progress: bool = True) -> dict[str, Any]:
@@ -468,14 +470,11 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
             "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum())}
 
 
-def run_cell(cell, progress: bool = True) -> dict[str, Any]:
-    """Run a :class:`CAMPCell` end to end (module docstring), or an :class:`AntmazeCell`
-    (:func:`run_antmaze_cell`). Returns a JSON-able dict with
+def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
+    """Run a :class:`CAMPCell` end to end (module docstring). Returns a JSON-able dict with
     ``summary`` (final success rates, steps, MI shares), ``mi_matrix`` per seed, ``curves`` per seed
     and goal, ``latent_sample`` (latents and states of 300 held-out executions, seed 0) and
     ``timing_s``."""
-    if isinstance(cell, AntmazeCell):
-        return run_antmaze_cell(cell, progress)
     timing: dict[str, float] = {}
     start = time.perf_counter()
     data = _collect(cell, cell.n_data, cell.data_seed)

@@ -24,11 +24,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
-from actlib.data import config_hash
+from actlib.experiments.protocol import ChapterPlan, Run
 from actlib.training_state import TrainingState, training_state_dir
 
 __all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
-           "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of"]
+           "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
+           "CHECKPOINT_DOMAINS", "runs", "PLAN"]
 
 #: Domains of §3.3 and their number of ground-truth factors K (also the latent size).
 DOMAINS: dict[str, int] = {"grid2d": 2, "fourrooms": 3, "taxi": 6, "doorkey": 7}
@@ -75,8 +76,8 @@ METHODS: dict[str, Callable[..., Any]] = {
 
 
 @dataclasses.dataclass(frozen=True)
-class FactorizationCell:
-    """One cell of Tables 3.1-3.2: a method trained on a domain with several seeds.
+class FactorizationCell(Run):
+    """One cell of Tables 3.1-3.2: a method trained on a domain with several seeds (a :class:`Run`).
 
     Attributes:
         domain: a key of :data:`DOMAINS`.
@@ -134,9 +135,13 @@ class FactorizationCell:
             del config["checkpoint"]
         return config
 
-    @property
-    def config_hash(self) -> str:
-        return config_hash(self.as_config())
+    def training_state(self) -> TrainingState:
+        """Where a full-mode run saves its training (:func:`training_state`)."""
+        return training_state(self)
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """:func:`run_cell`."""
+        return run_cell(self, progress=progress, resume=resume)
 
 
 #: The ACF ablations of Table 3.3 (§3.3.1): name -> ACFConfig settings changed from the full method.
@@ -176,9 +181,10 @@ def make_cell(domain: str, method: str, *, mode: Mode | None = None, seeds: Sequ
                                        **ACF_ABLATIONS.get(ablation, {})}.items())),
         "ablation": ablation,
     }
+    given = overrides.pop("method_config", {})
     budget.update(overrides)
-    if isinstance(budget["method_config"], dict):
-        budget["method_config"] = tuple(sorted(budget["method_config"].items()))
+    # method_config overrides go on top of the defaults: {"lambda_align": 0} keeps n_negatives=32
+    budget["method_config"] = tuple(sorted({**dict(budget["method_config"]), **dict(given)}.items()))
     return FactorizationCell(domain=domain, method=method, **budget)
 
 
@@ -422,3 +428,29 @@ def summarise(per_seed: Sequence[dict[str, Any]], keys: Sequence[str] = _SCORE_K
         mean, half = mean_ci95(np.array([row[key] for row in per_seed], dtype=float))
         out[key] = [float(mean), None if not np.isfinite(half) else float(half)]
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Chapter 3's runs (python -m actlib.reproduce ch3)
+# ---------------------------------------------------------------------------------------------
+
+#: Domains whose full run also stores one ACF encoder (``--methods checkpoint``) for Figs. 3.3-3.4.
+CHECKPOINT_DOMAINS = ("taxi", "doorkey")
+
+
+def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
+    """Chapter 3's runs: every method on every domain (Tables 3.1-3.2), the ACF ablations on
+    DoorKey (Table 3.3) and, in full mode, one ACF seed per pixel domain whose encoder is stored
+    for the traversals of Figs. 3.3-3.4 (method name ``checkpoint``)."""
+    domains, methods = tuple(domains or DOMAINS), methods
+    out: list[Run] = [make_cell(domain, method, mode=mode) for domain in domains
+                      for method in (methods or METHODS) if method != "checkpoint"]
+    if "doorkey" in domains and "acf" in (methods or METHODS):
+        out += [make_cell("doorkey", "acf", mode=mode, ablation=ablation) for ablation in ACF_ABLATIONS]
+    if check_mode(mode) == "full" and (methods is None or "checkpoint" in methods):
+        out += [make_cell(domain, "acf", mode=mode, seeds=(0,), checkpoint=True)
+                for domain in CHECKPOINT_DOMAINS if domain in domains]
+    return out
+
+
+PLAN = ChapterPlan("ch3", domains=tuple(DOMAINS), methods=(*METHODS, "checkpoint"), runs=runs)

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
-from actlib.data import config_hash
 from actlib.experiments.factorization import (
+    DOMAINS,
     METHODS,
     TOY_DBN_DOMAINS,
     FactorizationCell,
@@ -39,8 +39,10 @@ from actlib.experiments.factorization import (
     train_cell,
     training_execution,
 )
+from actlib.experiments.protocol import ChapterPlan, Run
 
-__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell"]
+__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES", "runs",
+           "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -55,8 +57,8 @@ _SUMMARY_KEYS = ("diag", "off_mean", "off_max")
 
 
 @dataclasses.dataclass(frozen=True)
-class NashCell:
-    """ACF pretraining plus the adapter phase of Algorithm 2 for some variants.
+class NashCell(Run):
+    """ACF pretraining plus the adapter phase of Algorithm 2 for some variants (a :class:`Run`).
 
     Attributes:
         pretrain: the ACF cell of phase 1 (its domain, seeds, data and budget).
@@ -136,8 +138,12 @@ class NashCell:
         return config
 
     @property
-    def config_hash(self) -> str:
-        return config_hash(self.as_config())
+    def budget(self) -> str:
+        return f"{len(self.seeds)} seed(s), {self.pretrain.steps} + {self.adapter_steps} adapter steps"
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """:func:`run_nash_cell` (not resumable: ``resume`` is ignored)."""
+        return run_nash_cell(self, progress=progress)
 
 
 def make_nash_cell(domain: str, *, mode: Mode | None = None, variants: Sequence[str] | None = None,
@@ -263,3 +269,30 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
         "variants": {v: _summaries(rows) for v, rows in after_rows.items()},
         "timing_s": timing,
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# Chapter 4's runs (python -m actlib.reproduce ch4)
+# ---------------------------------------------------------------------------------------------
+
+#: Chapter 3 domains of Table 4.3 (§4.6.5): Nash-ACF adapters on ACF pretrained as in Chapter 3.
+TABLE_4_3_DOMAINS = ("taxi", "doorkey")
+#: Baselines of §4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
+BASELINES = ("gcl", "markov", "dms", "vae")
+
+
+def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
+    """Chapter 4's runs: on each toy DBN domain, the Nash cell (ACF plus the six adapter variants
+    of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3), the A+T adapter only."""
+    wanted = tuple(methods or ("nash", *BASELINES))
+    chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
+    out: list[Run] = []
+    if "nash" in wanted:  # the Nash cells first: they give ACF and every adapter variant
+        out += [make_nash_cell(domain, mode=mode, variants=("nash_at",) if domain in DOMAINS else None)
+                for domain in chosen]
+    out += [make_cell(domain, method, mode=mode) for domain in chosen if domain not in DOMAINS
+            for method in wanted if method != "nash"]
+    return out
+
+
+PLAN = ChapterPlan("ch4", domains=(*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS), methods=("nash", *BASELINES), runs=runs)

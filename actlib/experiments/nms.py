@@ -19,7 +19,7 @@ Three kinds of work:
   DBN whose coupling edge exists only in a rare phase), comparing what the phase-conditioned
   product, the pooled (union) Nash product and the frequency-weighted sum keep.
 
-Reproduce protocol: :func:`cells` and :func:`run_cell` (``python -m actlib.reproduce ch6``).
+Runs: :func:`runs` and :data:`PLAN` (:mod:`actlib.experiments.protocol`; ``python -m actlib.reproduce ch6``).
 """
 
 from __future__ import annotations
@@ -32,11 +32,11 @@ from typing import Any
 import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
-from actlib.data import config_hash
 from actlib.experiments.factorization import FactorizationCell, make_cell, summarise, train_cell
+from actlib.experiments.protocol import ChapterPlan, Run
 
-__all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "cells",
-           "run_cell", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
+__all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "runs",
+           "PLAN", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
 
 # Thesis Table 6.1: Taxi (K = 6), corrected nonlinear R² per checkpoint seed (106, 107, 108, 110)
 # and the mean ± std the thesis prints.
@@ -80,7 +80,7 @@ def _as_tuple_items(mapping) -> tuple[tuple[str, Any], ...]:
 
 
 @dataclasses.dataclass(frozen=True)
-class TaxiPhaseCell:
+class TaxiPhaseCell(Run):
     """ACF on Taxi, then Nash-ACF and phase-conditioned (riding) Nash adapters per seed.
 
     Attributes:
@@ -114,9 +114,9 @@ class TaxiPhaseCell:
         config["pretrain"] = self.pretrain.as_config()
         return config
 
-    @property
-    def config_hash(self) -> str:
-        return config_hash(self.as_config())
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Table 6.1's run (not resumable: ``resume`` is ignored)."""
+        return _run_taxi(self, progress)
 
 
 def _score(z, states, *, seed: int, baseline, z_blocks=None, s_blocks=None) -> dict[str, Any]:
@@ -191,7 +191,7 @@ def _run_taxi(cell: TaxiPhaseCell, progress: bool) -> dict[str, Any]:
 
 
 @dataclasses.dataclass(frozen=True)
-class CubeCell:
+class CubeCell(Run):
     """NMS-ACF energies on a cube domain, then the phase-conditioned Nash adapter, per seed.
 
     Attributes:
@@ -235,9 +235,9 @@ class CubeCell:
         config["model_config"] = dict(self.model_config)
         return config
 
-    @property
-    def config_hash(self) -> str:
-        return config_hash(self.as_config())
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Table 6.2's run (not resumable: ``resume`` is ignored)."""
+        return _run_cube(self, progress)
 
 
 def block_scores(z, states, *, block: int, s_blocks, baseline, seed: int, cube_columns: Sequence[int]) -> dict[str, Any]:
@@ -353,13 +353,13 @@ def _cube_cell(env_name: str, mode: str, seeds=None) -> CubeCell:
                     adapter_steps=by_mode(200, 500, current=mode), n_signal=by_mode(512, 2_048, current=mode))
 
 
-#: Cell names per domain for :func:`cells`.
+#: The domains of :func:`runs`.
 DOMAINS: tuple[str, ...] = ("taxi", "cube-double", "cube-triple")
 
 
-def cells(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
-          methods: Sequence[str] | None = None) -> list:
-    """The Chapter 6 cells at the budget of ``mode`` (default: the current mode).
+def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
+         methods: Sequence[str] | None = None) -> list[Run]:
+    """Chapter 6's runs at the budget of ``mode`` (default: the current mode).
 
     Every cell runs all the methods of its table (``methods`` is accepted for the reproduce CLI
     and must name only ``"nms"`` or be None). Quick mode: Taxi ACF 3k steps and 1 seed (the same
@@ -387,13 +387,7 @@ def cells(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
     return out
 
 
-def run_cell(cell, progress: bool = True) -> dict[str, Any]:
-    """Run a :class:`TaxiPhaseCell` or :class:`CubeCell`; JSON-ready with ``timing_s`` and ``summary``."""
-    if isinstance(cell, TaxiPhaseCell):
-        return _run_taxi(cell, progress)
-    if isinstance(cell, CubeCell):
-        return _run_cube(cell, progress)
-    raise TypeError(f"run_cell expects a TaxiPhaseCell or CubeCell; got {type(cell).__name__}")
+PLAN = ChapterPlan("ch6", domains=DOMAINS, methods=("nms",), runs=runs)
 
 
 # ---------------------------------------------------------------------------------------------
