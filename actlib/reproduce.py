@@ -47,14 +47,13 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, NamedTuple
 
 from actlib.config import ENV_VAR, MODES, check_mode
 from actlib.experiments.protocol import CHAPTER_MODULES, Run, chapter_plan, chapters
 from actlib.results import (
-    ManifestError,
     ResultIntegrityError,
     check_store,
     lookup,
