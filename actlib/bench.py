@@ -393,12 +393,12 @@ def bench_seeds(repeats: int, cells: Sequence[tuple[str, str]] = SEED_CELLS, n_s
 def _method_case(domain: str, method: str, n: int = 4_096, batch: int | None = None) -> _StepCase:
     """Chapter 3's full ``method`` cell on ``domain`` (a baseline or ACF), on ``n`` transitions."""
     from actlib.envs import collect
-    from actlib.experiments.factorization import _ALL_DOMAINS, METHODS, make_cell
+    from actlib.experiments.factorization import METHODS, make_cell, n_factors
     from actlib.methods.acf import observation_mean
 
     cell = make_cell(domain, method, mode="full")
     data = collect(domain, n, seed=cell.data_seed)
-    built = METHODS[method](_ALL_DOMAINS[domain], int(data.action.max()) + 1, data.obs.shape[1:],
+    built = METHODS[method](n_factors(domain), int(data.action.max()) + 1, data.obs.shape[1:],
                             input_mean=observation_mean(data.obs), **dict(cell.method_config))
     arrays = {"obs": data.obs, "action": data.action, "next_obs": data.next_obs}
     return _StepCase(built, built.config, arrays, batch or cell.batch_size)

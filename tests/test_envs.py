@@ -364,3 +364,58 @@ def test_bad_inputs_raise_informative_errors():
         make("grid2d", render_mode="human")
     with pytest.raises(TypeError):
         make("grid2d", colour=3)
+
+
+# --------------------------------------------------------------------------------------------
+# Self-describing environments and registering a new one (book/how_to_use.md)
+# --------------------------------------------------------------------------------------------
+
+def _how_to_use_example() -> str:
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "book" / "how_to_use.md").read_text()
+    section = text.split("## Adding an environment", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_describe_reads_factors_and_actions_from_the_class():
+    from actlib import envs
+    from actlib.experiments.factorization import DOMAINS, TOY_DBN_DOMAINS
+
+    spec = envs.describe("taxi")
+    assert spec.factor_names == envs.Taxi.factor_names and spec.n_actions == len(envs.Taxi.action_names)
+    assert DOMAINS == {"grid2d": 2, "fourrooms": 3, "taxi": 6, "doorkey": 7}
+    assert TOY_DBN_DOMAINS == {name: 4 for name in envs.DBN_ENV_NAMES}
+    for name in envs.ALL_ENV_NAMES:  # what describe says is what a built environment has
+        env = envs.make(name)
+        assert (env.n_factors, env.n_actions) == (envs.describe(name).n_factors, envs.describe(name).n_actions)
+    with pytest.raises(KeyError, match="unknown environment 'mars'.*grid2d"):
+        envs.describe("mars")
+
+
+def test_the_how_to_use_example_registers_an_environment_every_run_accepts(capsys, monkeypatch):
+    from actlib import envs
+
+    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))  # leave the registry as it was
+    exec(compile(_how_to_use_example(), "how_to_use.md", "exec"), {"__name__": "how_to_use"})
+    name, diag = capsys.readouterr().out.split(" ", 1)
+    assert name == "ch3_two_switches_acf" and 0.0 <= float(diag.strip("[]\n").split(",")[0]) <= 1.0
+    data = envs.collect("two_switches", 64, seed=0)
+    assert data.state.shape == (64, 2) and data.obs.shape == (64, 4, 8, 1)
+
+
+def test_register_refuses_bad_input_naming_it(monkeypatch):
+    from actlib import envs
+
+    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
+    with pytest.raises(ValueError, match="taken"):
+        envs.register("taxi", envs.Taxi)
+    with pytest.raises(TypeError, match="BatchEnv"):
+        envs.register("thing", dict)
+
+    class Silent(envs.BatchEnv):
+        pass
+
+    with pytest.raises(ValueError, match="factor_names and action_names"):
+        envs.register("silent", Silent)

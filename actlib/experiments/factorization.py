@@ -24,19 +24,25 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
+from actlib.envs import DBN_ENV_NAMES, describe
 from actlib.experiments.protocol import ChapterPlan, Run
 from actlib.training_state import TrainingState, training_state_dir
 
 __all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
            "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
-           "CHECKPOINT_DOMAINS", "runs", "PLAN"]
+           "CHECKPOINT_DOMAINS", "runs", "PLAN", "n_factors"]
 
-#: Domains of §3.3 and their number of ground-truth factors K (also the latent size).
-DOMAINS: dict[str, int] = {"grid2d": 2, "fourrooms": 3, "taxi": 6, "doorkey": 7}
+#: Domains of §3.3 (Table 3.2) and their number of ground-truth factors K (also the latent
+#: size), as each environment describes itself (:func:`actlib.envs.describe`).
+DOMAINS: dict[str, int] = {name: describe(name).n_factors for name in ("grid2d", "fourrooms", "taxi", "doorkey")}
 #: The toy DBN domains of §4.6.2 (:mod:`actlib.envs.toy_dbn`), K = 4 each.
-TOY_DBN_DOMAINS: dict[str, int] = {f"dbn_{name}": 4 for name in (
-    "diagonal", "lower_triangular", "coupled_actions", "dense_dag", "two_cycle")}
-_ALL_DOMAINS: dict[str, int] = {**DOMAINS, **TOY_DBN_DOMAINS}
+TOY_DBN_DOMAINS: dict[str, int] = {name: describe(name).n_factors for name in DBN_ENV_NAMES}
+
+
+def n_factors(domain: str) -> int:
+    """K of ``domain``: any environment :func:`actlib.envs.make` knows, including ones added with
+    :func:`actlib.envs.register` (KeyError naming the known ones otherwise)."""
+    return describe(domain).n_factors
 
 
 def chapter_of(domain: str) -> str:
@@ -108,8 +114,7 @@ class FactorizationCell(Run):
     checkpoint: bool = False
 
     def __post_init__(self):
-        if self.domain not in _ALL_DOMAINS:
-            raise KeyError(f"unknown domain {self.domain!r}; known: {sorted(_ALL_DOMAINS)}")
+        n_factors(self.domain)  # KeyError naming the known environments
         if self.method not in METHODS:
             raise KeyError(f"unknown method {self.method!r}; known: {sorted(METHODS)}")
         if not self.seeds:
@@ -268,7 +273,7 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: in
     collect_s = time.perf_counter() - start
     from actlib.methods.acf import observation_mean
 
-    method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], n_actions, train.obs.shape[1:],
+    method = METHODS[cell.method](n_factors(cell.domain), n_actions, train.obs.shape[1:],
                                   input_mean=observation_mean(train.obs), **dict(cell.method_config))
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
     execution = training_execution(method, train.obs.shape[1:])
@@ -402,13 +407,13 @@ def load_trained_checkpoint(cell: FactorizationCell) -> TrainedCell:
                              f"(hash {meta['config'].get('config_hash')}, the cell's is {cell.config_hash}); "
                              f"regenerate it with: {hint}")
         n_actions, obs_shape = int(meta["config"]["n_actions"]), evaluation.obs.shape[1:]
-        method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], n_actions, obs_shape,
+        method = METHODS[cell.method](n_factors(cell.domain), n_actions, obs_shape,
                                       **dict(cell.method_config))
         mean = np.zeros(int(np.prod(obs_shape)), np.float32)
         return {"params": method.init(jax.random.key(0)), "input_mean": mean}
 
     stored, meta = load_checkpoint(cell.name, build, regenerate_hint=hint)
-    method = METHODS[cell.method](_ALL_DOMAINS[cell.domain], int(meta["config"]["n_actions"]),
+    method = METHODS[cell.method](n_factors(cell.domain), int(meta["config"]["n_actions"]),
                                   evaluation.obs.shape[1:], input_mean=stored["input_mean"],
                                   **dict(cell.method_config))
     params = jax.tree_util.tree_map(lambda x: x[None], stored["params"])  # a leading seed axis of 1

@@ -45,10 +45,10 @@ import numpy as np
 
 from actlib.data import Transitions, config_hash
 from actlib.experiments.factorization import (
-    DOMAINS,
     METHODS,
     FactorizationCell,
     make_cell,
+    n_factors,
     score_latents,
     summarise,
     training_execution,
@@ -326,7 +326,7 @@ def run_rung(rung: Rung, *, progress: bool = False) -> dict[str, Any]:
     n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
     for method_name, _ in rung.methods:
         cell = rung.cell(method_name)
-        method = METHODS[method_name](DOMAINS[rung.domain], n_actions, train.obs.shape[1:],
+        method = METHODS[method_name](n_factors(rung.domain), n_actions, train.obs.shape[1:],
                                       input_mean=observation_mean(train.obs), **dict(cell.method_config))
         data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
         result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,

@@ -34,6 +34,7 @@ from actlib.experiments.factorization import (
     FactorizationCell,
     TrainedCell,
     make_cell,
+    n_factors,
     score_latents,
     summarise,
     train_cell,
@@ -183,7 +184,7 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
                                 generator=cell.generator, **overrides)
     n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
     collect_s = time.perf_counter() - start
-    method = METHODS[pretrain.method](TOY_DBN_DOMAINS[pretrain.domain], n_actions, train.obs.shape[1:],
+    method = METHODS[pretrain.method](n_factors(pretrain.domain), n_actions, train.obs.shape[1:],
                                       input_mean=observation_mean(train.obs), **dict(pretrain.method_config))
     data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
     execution = training_execution(method, train.obs.shape[1:])

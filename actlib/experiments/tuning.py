@@ -94,6 +94,7 @@ from actlib.experiments.factorization import (
     FactorizationCell,
     chapter_of,
     make_cell,
+    n_factors,
     score_latents,
 )
 
@@ -478,7 +479,7 @@ def _objective(trial, spec: StudySpec, data: _Data) -> float:
     space = SEARCH_SPACES[spec.method]
     cell = _trial_cell(spec, config_from_params(spec.method, {n: d.suggest(trial, n) for n, d in space.items()}))
     trial.set_user_attr("config", {**cell.as_config(), "config_hash": cell.config_hash})
-    method = METHODS[spec.method](_ALL_DOMAINS[spec.domain], data.n_actions, data.train.obs.shape[1:],
+    method = METHODS[spec.method](n_factors(spec.domain), data.n_actions, data.train.obs.shape[1:],
                                   input_mean=data.input_mean, **dict(cell.method_config))
     batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
     trainer = _Trainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
