@@ -35,7 +35,8 @@ mode (``--mode``, else ``$ACTBOOK_MODE``, else ``full``; an invalid ``$ACTBOOK_M
 even beside ``--mode``); ``--workers`` (a positive integer); and the results store
 (:func:`actlib.results.check_store`: a missing or malformed ``data/manifest.json`` stops the run
 with its remedy, and a run first clears what killed writes left and checks that it can write).
-``--dry-run`` prints the plan, or the error, never a traceback.
+``--only NAME ...`` keeps the cells of the plan with those result names (a name not in the plan
+is a :class:`PlanError`). ``--dry-run`` prints the plan, or the error, never a traceback.
 """
 
 from __future__ import annotations
@@ -252,9 +253,9 @@ def _selection(chapter: str, domains, methods) -> str:
                                 in (("domains", domains), ("methods", methods)) if names)])
 
 
-def _plan(chapter: str, mode: str, domains, methods) -> list[_Part]:
+def _plan(chapter: str, mode: str, domains, methods, only=None) -> list[_Part]:
     """Every cell a run of ``chapter`` (or ``"all"``) would visit, checked whole: see the module
-    docstring. ``mode`` is already checked."""
+    docstring. ``mode`` is already checked; ``only``: result names to keep (each must be in the plan)."""
     if chapter != "all" and chapter not in CHAPTERS:
         raise KeyError(f"unknown chapter {chapter!r}; reproducible chapters: {CHAPTERS} or 'all'")
     chapters = CHAPTERS if chapter == "all" else (chapter,)
@@ -285,10 +286,18 @@ def _plan(chapter: str, mode: str, domains, methods) -> list[_Part]:
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise PlanError(f"the plan of {chapter} holds the cell(s) {repeated} more than once")
+    if only is not None:
+        only = _asked("names", only)
+        unknown = [name for name in only if name not in names]
+        if unknown:
+            raise PlanError(f"--only {' '.join(unknown)}: not in the plan of {_selection(chapter, domains, methods)} "
+                            f"in {mode} mode, whose cells are {', '.join(names)}")
+        parts = [part._replace(cells=kept) for part in parts
+                 if (kept := [cell for cell in part.cells if cell.result_name(mode) in only])]
     return parts
 
 
-def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
+def plan(chapter: str, *, mode: str, domains=None, methods=None, only=None) -> list[dict]:
     """What :func:`run` would do, without running anything: one row per cell.
 
     Each row has ``chapter``, ``name``, ``status`` (``"stored"``: up to date, skipped by a run;
@@ -300,7 +309,7 @@ def plan(chapter: str, *, mode: str, domains=None, methods=None) -> list[dict]:
         PlanError: the plan is invalid (module docstring). ManifestError: the store is unusable.
     """
     mode = check_mode(mode)
-    parts = _plan(chapter, mode, domains, methods)
+    parts = _plan(chapter, mode, domains, methods, only)
     check_store()
     rows = []
     for part in parts:
@@ -334,7 +343,7 @@ def _print_plan(rows: list[dict]) -> None:
               f"{len(mine) - len(done)} to run")
 
 
-def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = False,
+def run(chapter: str, *, mode: str, domains=None, methods=None, only=None, force: bool = False,
         progress: bool = True, workers: int = 1, backend: str = "local",
         address: str | None = None) -> list[str]:
     """Run every cell of ``chapter`` (or of every chapter, ``"all"``) not already stored.
@@ -343,6 +352,8 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     manifest stops the run before any cell, never hours into it.
 
     Args:
+        only: result names to run, of the cells the chapter, domains and methods select (each must
+            be one of them: a :class:`PlanError` otherwise); None: all of them.
         workers: cells run at once, each in its own process pinned to one core (1 with the local
             backend: in this process, one after the other). With ``backend="ray"`` and no
             ``address``, the size of the local Ray cluster.
@@ -365,7 +376,7 @@ def run(chapter: str, *, mode: str, domains=None, methods=None, force: bool = Fa
     if address is not None and backend != "ray":
         raise ValueError(f"address is for backend='ray'; got backend={backend!r}")
     mode = check_mode(mode)
-    parts = _plan(chapter, mode, domains, methods)
+    parts = _plan(chapter, mode, domains, methods, only)
     for note in check_store(writable=True):
         print(f"data: {note}", flush=True)
     return [name for part in parts
@@ -455,6 +466,8 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"budgets (default: ${ENV_VAR} if set, else full)")
     parser.add_argument("--domains", nargs="+", help="subset of domains (default: all)")
     parser.add_argument("--methods", nargs="+", help="subset of methods (default: all)")
+    parser.add_argument("--only", nargs="+", metavar="NAME",
+                        help="run only these cells, by result name (as --dry-run lists them)")
     parser.add_argument("--force", action="store_true", help="rerun cells that are up to date")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--workers", type=_positive_int, default=1,
@@ -472,9 +485,9 @@ def main(argv: list[str] | None = None) -> int:
     mode = _mode(parser, args.mode)
     try:
         if args.dry_run:
-            _print_plan(plan(args.chapter, mode=mode, domains=args.domains, methods=args.methods))
+            _print_plan(plan(args.chapter, mode=mode, domains=args.domains, methods=args.methods, only=args.only))
         else:
-            run(args.chapter, mode=mode, domains=args.domains, methods=args.methods, force=args.force,
+            run(args.chapter, mode=mode, domains=args.domains, methods=args.methods, only=args.only, force=args.force,
                 progress=not args.no_progress, workers=args.workers, backend=args.backend,
                 address=args.ray_address)
     except PlanError as error:

@@ -6,10 +6,10 @@ import jax
 import pytest
 
 from actlib import reproduce
-from actlib.experiments import factorization, nash
+from actlib.experiments import chapter3, factorization, nash
 
 
-def _only(monkeypatch, *cells, module=factorization):
+def _only(monkeypatch, *cells, module=chapter3):
     """Make ``module``'s chapter plan list ``cells`` alone."""
     import dataclasses
 
@@ -175,7 +175,7 @@ def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3()
     assert set(thesis_numbers.TABLE_3_3) == {"full", *factorization.ACF_ABLATIONS}
     with pytest.raises(KeyError, match="unknown ablation"):
         factorization.make_cell("doorkey", "acf", ablation="no_everything")
-    names = [c.name for c in factorization.runs("full", ["doorkey"], ["acf"])]
+    names = [c.name for c in chapter3.runs("full", ["doorkey"], ["acf"])]
     assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]
 
 

@@ -75,9 +75,10 @@ def test_each_table_names_its_runs_and_the_section_that_shows_it(table):
         assert section in _headings(path), f"{table}: no section {section!r} in {path.name}"
 
 
-def test_table_3_2_is_the_plain_chapter_3_runs():
+def test_table_3_2_is_every_method_on_every_domain_untuned_and_tuned():
     names = {run.name for run in protocol.table_runs("3.2", "full")}
-    assert names == {f"ch3_{d}_{m}" for d in factorization.DOMAINS for m in factorization.METHODS}
+    plain = {f"ch3_{d}_{m}" for d in factorization.DOMAINS for m in factorization.METHODS}
+    assert plain <= names and all(name.endswith("_tuned") and name[:-6] in plain for name in names - plain)
     with pytest.raises(KeyError, match="unknown table.*3.2"):
         protocol.table_runs("9.9", "full")
 

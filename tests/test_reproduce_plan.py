@@ -171,7 +171,22 @@ def test_a_run_first_clears_what_killed_writes_left(ran, monkeypatch, capsys):
     stale.write_text("{")
     os.utime(stale, (time.time() - 3600, time.time() - 3600))
     cell = factorization.make_cell("grid2d", "acf", mode="quick")
-    monkeypatch.setattr(factorization, "PLAN", dataclasses.replace(factorization.PLAN, runs=lambda *args: [cell]))
+    from actlib.experiments import chapter3
+
+    monkeypatch.setattr(chapter3, "PLAN", dataclasses.replace(chapter3.PLAN, runs=lambda *args: [cell]))
     assert reproduce.run("ch3", mode="quick", progress=False) == ["ch3_grid2d_acf_quick"]
     assert "removed results/.ch3_grid2d_acf_quick.json.x1y2.tmp" in capsys.readouterr().out
     assert not stale.exists() and results.verify_manifest() == []
+
+
+def test_only_runs_the_named_cells_and_refuses_names_outside_the_plan(ran, capsys):
+    assert reproduce.run("ch4", mode="quick", only=["ch4_dbn_diagonal_gcl_quick", "ch4_taxi_nash_quick"],
+                         progress=False) == ["ch4_taxi_nash_quick", "ch4_dbn_diagonal_gcl_quick"]
+    assert sorted(ran) == ["ch4_dbn_diagonal_gcl", "ch4_taxi_nash"]
+    rows = reproduce.plan("ch4", mode="quick", only=["ch4_taxi_nash_quick"])
+    assert [(row["name"], row["status"]) for row in rows] == [("ch4_taxi_nash_quick", "stored")]
+    err = _usage_error(["ch4", "--mode", "quick", "--only", "ch4_taxi_nash"], capsys)  # the full-mode name
+    assert "--only ch4_taxi_nash: not in the plan of ch4 in quick mode" in err
+    err = _usage_error(["ch4", "--mode", "quick", "--domains", "taxi", "--only", "ch4_doorkey_nash_quick"], capsys)
+    assert "not in the plan of ch4 --domains taxi" in err and "ch4_taxi_nash_quick" in err
+    assert len(ran) == 2

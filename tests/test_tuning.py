@@ -277,3 +277,20 @@ def test_in_turn_bad_arguments_raise_naming_them(methods, kwargs, error, name, m
     arguments = {"trials": 4, **kwargs}
     with pytest.raises(error, match=name):
         tuning.run_in_turn(methods, DOMAIN, arguments.pop("trials"), **arguments)
+
+
+def test_tuned_cell_trains_the_pick_of_a_finished_search_with_the_reported_seeds(reference, monkeypatch):
+    monkeypatch.setattr(tuning, "TRIALS", 4)
+    assert tuning.finished_trials(METHOD, DOMAIN, directory=reference) == 3
+    assert tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference) is None  # the search is not over
+    monkeypatch.setattr(tuning, "TRIALS", 3)
+    cell = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference)
+    chosen = tuning.best_config(METHOD, DOMAIN, directory=reference)
+    assert cell.name == f"ch3_{DOMAIN}_{METHOD}_tuned" and cell.tuned == tuning.study_name(METHOD, DOMAIN)
+    assert cell.seeds == (0, 1) and cell.learning_rate == chosen["learning_rate"]
+    assert dict(cell.method_config) == chosen["method_config"]
+    untuned = make_cell(DOMAIN, METHOD, mode="quick", **TINY, **chosen)
+    assert (cell.steps, cell.n_train, cell.n_eval) == (TINY["steps"], TINY["n_train"], TINY["n_eval"])  # the search's budget
+    assert cell.data_seed == untuned.data_seed
+    assert cell.config_hash != untuned.config_hash and "tuned" not in untuned.as_config()
+    assert tuning.finished_trials(METHOD, "taxi", directory=reference) == 0  # no journal

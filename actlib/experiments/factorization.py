@@ -25,12 +25,12 @@ import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
 from actlib.envs import DBN_ENV_NAMES, describe
-from actlib.experiments.protocol import ChapterPlan, Run
+from actlib.experiments.protocol import Run
 from actlib.training_state import TrainingState, training_state_dir
 
 __all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
            "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
-           "CHECKPOINT_DOMAINS", "runs", "PLAN", "n_factors"]
+           "n_factors"]
 
 #: Domains of §3.3 (Table 3.2) and their number of ground-truth factors K (also the latent
 #: size), as each environment describes itself (:func:`actlib.envs.describe`).
@@ -98,6 +98,9 @@ class FactorizationCell(Run):
         checkpoint: also return the first seed's trained parameters (under ``"checkpoint"`` in
             :func:`run_cell`'s values), which ``reproduce`` stores as ``data/checkpoints/<name>.npz``
             for the traversals of Figs. 3.3-3.4; such a cell is named ``<name>_checkpoint``.
+        tuned: the random search whose best configuration the cell trains
+            (:func:`actlib.experiments.tuning.tuned_cell`, e.g. ``"ch3_taxi_acf_quick"``); such a
+            cell is named ``<name>_tuned``. ``""``: the untuned defaults.
     """
 
     domain: str
@@ -112,6 +115,7 @@ class FactorizationCell(Run):
     data_seed: int = 0
     ablation: str = ""
     checkpoint: bool = False
+    tuned: str = ""
 
     def __post_init__(self):
         n_factors(self.domain)  # KeyError naming the known environments
@@ -125,19 +129,20 @@ class FactorizationCell(Run):
 
     @property
     def name(self) -> str:
-        """Result name: ``ch3_<domain>_<method>[_<ablation>]`` (``ch4_`` for the toy DBN domains)."""
-        suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "")
+        """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned]`` (``ch4_`` for the
+        toy DBN domains)."""
+        suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "") + (
+            "_tuned" if self.tuned else "")
         return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["seeds"] = list(self.seeds)
         config["method_config"] = dict(self.method_config)
-        # Cells without an ablation or a checkpoint keep the hashes they had before those existed.
-        if not self.ablation:
-            del config["ablation"]
-        if not self.checkpoint:
-            del config["checkpoint"]
+        # Cells without an ablation, a checkpoint or tuning keep the hashes they had before those existed.
+        for key in ("ablation", "checkpoint", "tuned"):
+            if not config[key]:
+                del config[key]
         return config
 
     def training_state(self) -> TrainingState:
@@ -434,28 +439,3 @@ def summarise(per_seed: Sequence[dict[str, Any]], keys: Sequence[str] = _SCORE_K
         out[key] = [float(mean), None if not np.isfinite(half) else float(half)]
     return out
 
-
-# ---------------------------------------------------------------------------------------------
-# Chapter 3's runs (python -m actlib.reproduce ch3)
-# ---------------------------------------------------------------------------------------------
-
-#: Domains whose full run also stores one ACF encoder (``--methods checkpoint``) for Figs. 3.3-3.4.
-CHECKPOINT_DOMAINS = ("taxi", "doorkey")
-
-
-def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
-    """Chapter 3's runs: every method on every domain (Tables 3.1-3.2), the ACF ablations on
-    DoorKey (Table 3.3) and, in full mode, one ACF seed per pixel domain whose encoder is stored
-    for the traversals of Figs. 3.3-3.4 (method name ``checkpoint``)."""
-    domains, methods = tuple(domains or DOMAINS), methods
-    out: list[Run] = [make_cell(domain, method, mode=mode) for domain in domains
-                      for method in (methods or METHODS) if method != "checkpoint"]
-    if "doorkey" in domains and "acf" in (methods or METHODS):
-        out += [make_cell("doorkey", "acf", mode=mode, ablation=ablation) for ablation in ACF_ABLATIONS]
-    if check_mode(mode) == "full" and (methods is None or "checkpoint" in methods):
-        out += [make_cell(domain, "acf", mode=mode, seeds=(0,), checkpoint=True)
-                for domain in CHECKPOINT_DOMAINS if domain in domains]
-    return out
-
-
-PLAN = ChapterPlan("ch3", domains=tuple(DOMAINS), methods=(*METHODS, "checkpoint"), runs=runs)

@@ -12,7 +12,7 @@ whether a stored result is current, and how to run itself::
     values = run.execute()        # a JSON-able dict with "timing_s" (what the store keeps)
 
 Each chapter's module owns its list of runs (:func:`chapter_plan`): Chapter 3 in
-:mod:`actlib.experiments.factorization`, Chapter 4 in :mod:`actlib.experiments.nash`, Chapter 5 in
+:mod:`actlib.experiments.chapter3`, Chapter 4 in :mod:`actlib.experiments.nash`, Chapter 5 in
 :mod:`actlib.experiments.camp`, Chapter 6 in :mod:`actlib.experiments.nms`, each as a module-level
 ``PLAN``. :mod:`actlib.reproduce` runs them through this protocol alone, and
 :func:`actlib.results.lookup` tells a chapter whether a run's stored result is current.
@@ -96,7 +96,7 @@ class ChapterPlan:
 
 #: Module holding each chapter's ``PLAN`` (a :class:`ChapterPlan`), in the order ``all`` runs them.
 CHAPTER_MODULES: dict[str, str] = {
-    "ch3": "actlib.experiments.factorization",
+    "ch3": "actlib.experiments.chapter3",
     "ch4": "actlib.experiments.nash",
     "ch5": "actlib.experiments.camp",
     "ch6": "actlib.experiments.nms",
@@ -142,8 +142,8 @@ class Table:
     select: Callable[[Run], bool] | None = None
 
 
-def _plain_ch3(run) -> bool:
-    return not run.ablation and not run.checkpoint
+def _table_3_2(run) -> bool:
+    return not run.ablation and not run.checkpoint  # untuned and tuned
 
 
 def _is_nash(run) -> bool:
@@ -157,7 +157,7 @@ _TOY = ("dbn_diagonal", "dbn_lower_triangular", "dbn_dense_dag", "dbn_two_cycle"
 TABLES: Mapping[str, Table] = {
     "3.2": Table("ch3", "factorization scores (diag, off-diagonal) of every method on four domains",
                  "chapters/ch03_acf.md, sections 'Results panel' and 'The harder domains (Table 3.2)'",
-                 select=_plain_ch3),
+                 select=_table_3_2),
     "3.3": Table("ch3", "ACF ablations on DoorKey", "chapters/ch03_acf.md, section 'Ablation: which losses matter (Table 3.3)'",
                  domains=("doorkey",), methods=("acf",), select=lambda run: bool(run.ablation)),
     "3.3-3.4 (figures)": Table("ch3", "latent traversals of one stored ACF encoder per pixel domain",

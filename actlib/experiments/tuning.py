@@ -80,7 +80,7 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -101,7 +101,7 @@ from actlib.experiments.factorization import (
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "main"]
+           "TRIALS", "finished_trials", "tuned_cell", "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
 TUNING_SEED = 0
@@ -654,6 +654,46 @@ def best_config(method: str, domain: str, *, mode: str = "quick", directory: str
     if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         raise ValueError(f"study {study.study_name!r} has no complete trial yet")
     return config_from_params(method, study.best_trial.params)
+
+
+#: Finished trials a study needs before its best configuration is trained and reported
+#: (:func:`tuned_cell`): the same for every method, so every method gets the same effort.
+TRIALS = 16
+
+
+def finished_trials(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> int:
+    """How many trials of the study have finished (complete or pruned); 0 without a journal."""
+    if not journal_path(method, domain, mode, directory).is_file():
+        return 0
+    return _finished(_study(method, domain, mode, directory))
+
+
+def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
+               directory: str | Path | None = None) -> FactorizationCell | None:
+    """The cell that trains the search's pick on the reported data, or None before the search ends.
+
+    The pick is the complete trial with the best validation score (:func:`best_config`) among the
+    first :data:`TRIALS` finished ones once that many have finished, so the cell cannot change
+    while a search goes on. It is trained at the search's own budget (``mode``) with ``seeds`` and
+    scored on the evaluation set of the untuned cells (``data_seed + 1``), never on the
+    validation set it was picked on; it is named ``<domain>_<method>_tuned`` and records the
+    study's name in ``tuned``.
+    """
+    from optuna.trial import TrialState
+
+    if finished_trials(method, domain, mode=mode, directory=directory) < TRIALS:
+        return None
+    study = _study(method, domain, mode, directory)
+    done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+    first = sorted(done, key=lambda t: t.number)[:TRIALS]
+    complete = [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
+    if not complete:
+        return None
+    best = max(complete, key=lambda t: t.value)
+    spec = study.user_attrs["spec"]  # the search's budget: the mode's, unless a test shrank it
+    return make_cell(domain, method, mode=mode, seeds=tuple(seeds), tuned=study_name(method, domain, mode),
+                     steps=spec["steps"], n_train=spec["n_train"], n_eval=spec["n_eval"],
+                     **config_from_params(method, best.params))
 
 
 def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> dict[str, Any]:
