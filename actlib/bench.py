@@ -309,11 +309,11 @@ def _camp_case(mode: str, n: int | None = None, batch: int | None = None,
     """CAMP as :func:`actlib.experiments.camp.run_cell` builds it for the Pinball cell of ``mode``,
     on ``n`` option executions (default: the quick cell's dataset); ``overrides``:
     :class:`CAMPConfig` settings."""
-    from actlib.experiments.camp import _collect, make_cell
+    from actlib.experiments.camp import collect_options, make_cell
     from actlib.methods.camp import CAMPConfig, camp, camp_batches
 
     cell = make_cell("pinball", mode=mode)
-    data = _collect(cell, n or make_cell("pinball", mode="quick").n_data, cell.data_seed)
+    data = collect_options(cell, n or make_cell("pinball", mode="quick").n_data, cell.data_seed)
     config = CAMPConfig(latent_dim=cell.latent_dim, n_options=data.n_options, noise_std=cell.noise_std,
                         encoder=cell.encoder, **(overrides or {}))
     arrays = camp_batches(data)
@@ -328,12 +328,12 @@ def _nms_case(env_name: str, mode: str, n: int | None = None, batch: int | None 
     model settings), on the segments of ``n`` collected steps (default: the quick cell's);
     ``overrides``: :class:`NMSACFConfig` settings."""
     from actlib.envs.cube import collect_cube, phase_names
-    from actlib.experiments.nms import _cube_batch, _cube_cell
+    from actlib.experiments.nms import cube_batch, make_cube_cell
     from actlib.methods.nms_acf import NMSACFConfig, nms_acf
 
-    cell = _cube_cell(env_name, mode)
-    data = collect_cube(env_name, n or _cube_cell(env_name, "quick").n_train, seed=cell.data_seed)
-    arrays, _ = _cube_batch(data, cell.kappas)
+    cell = make_cube_cell(env_name, mode)
+    data = collect_cube(env_name, n or make_cube_cell(env_name, "quick").n_train, seed=cell.data_seed)
+    arrays, _ = cube_batch(data, cell.kappas)
     config = NMSACFConfig(n_factors=len(data.factor_blocks), block=3, action_dim=arrays["action"].shape[-1],
                           max_steps=max(cell.kappas), n_phases=len(phase_names(len(data.factor_blocks) - 1)),
                           **{**dict(cell.model_config), **(overrides or {})})
@@ -576,9 +576,9 @@ def _rows_camp(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
 
 
 def _rows_nms(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
-    from actlib.experiments.nms import _cube_cell
+    from actlib.experiments.nms import make_cube_cell
 
-    kappas = lambda mode: ", kappa " + ", ".join(map(str, sorted(_cube_cell("cube-double", mode).kappas)))  # noqa: E731
+    kappas = lambda mode: ", kappa " + ", ".join(map(str, sorted(make_cube_cell("cube-double", mode).kappas)))  # noqa: E731
     rows = _throughput_rows("NMS-ACF on cube-double segments", by_mode, kappas)
     if {"quick", "full"} <= set(by_mode):
         rows.append(("  full / quick step time", f"{by_mode['full']['step_s'] / by_mode['quick']['step_s']:.2f}",

@@ -44,7 +44,7 @@ from actlib.metrics import mi_matrix
 from actlib.train import fit
 
 __all__ = ["AntmazeCell", "run_antmaze_cell", "CAMPCell", "DOMAINS", "METHODS", "THESIS_FIG_5_3", "THESIS_FIG_5_2", "PinballOptionBatch", "curve_arrays",
-           "TupleBatch", "runs", "PLAN", "make_cell", "run_cell", "pinball_goals"]
+           "TupleBatch", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
 
 DOMAINS = ("pinball",)
 METHODS = ("camp",)
@@ -373,7 +373,8 @@ class TupleBatch:
 # ------------------------------------------------------------------------------------------------
 # The pipeline
 # ------------------------------------------------------------------------------------------------
-def _collect(cell: CAMPCell, n: int, seed: int):
+def collect_options(cell: CAMPCell, n: int, seed: int):
+    """``n`` Pinball option executions on ``cell``'s layout, collected with ``seed`` (cached)."""
     from actlib.envs.pinball import collect_pinball_options
 
     return collect_pinball_options(n, seed=seed, layout=cell.layout, cache=True)
@@ -477,8 +478,8 @@ def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
     ``timing_s``."""
     timing: dict[str, float] = {}
     start = time.perf_counter()
-    data = _collect(cell, cell.n_data, cell.data_seed)
-    heldout = _collect(cell, cell.n_heldout, cell.data_seed + 1)
+    data = collect_options(cell, cell.n_data, cell.data_seed)
+    heldout = collect_options(cell, cell.n_heldout, cell.data_seed + 1)
     timing["collect"] = time.perf_counter() - start
 
     t = time.perf_counter()

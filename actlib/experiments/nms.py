@@ -36,7 +36,7 @@ from actlib.experiments.factorization import FactorizationCell, make_cell, summa
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "runs",
-           "PLAN", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
+           "PLAN", "make_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
 
 # Thesis Table 6.1: Taxi (K = 6), corrected nonlinear R² per checkpoint seed (106, 107, 108, 110)
 # and the mean ± std the thesis prints.
@@ -259,7 +259,9 @@ def block_scores(z, states, *, block: int, s_blocks, baseline, seed: int, cube_c
     return entry
 
 
-def _cube_batch(data, kappas):
+def cube_batch(data, kappas):
+    """NMS-ACF's training batch of a cube dataset: its segments of every length in ``kappas``
+    (:func:`actlib.methods.nms_acf.segment_batch`), and the segments."""
     from actlib.envs.cube import concat_segments, segments
     from actlib.methods.nms_acf import segment_batch
 
@@ -281,7 +283,7 @@ def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
     train = collect_cube(cell.env_name, cell.n_train, seed=cell.data_seed)
     evaluation = collect_cube(cell.env_name, cell.n_eval, seed=cell.data_seed + 1)
     timing = {"collect": time.perf_counter() - start}
-    batch, seg = _cube_batch(train, cell.kappas)
+    batch, seg = cube_batch(train, cell.kappas)
     names = phase_names(len(train.factor_blocks) - 1)
     blocks = [list(b) for b in train.factor_blocks.values()]
     n_factors, d_a = len(blocks), batch["action"].shape[-1]
@@ -340,12 +342,14 @@ def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
 # Reproduce protocol
 
 
-def _taxi_cell(mode: str, seeds=None) -> TaxiPhaseCell:
+def make_taxi_cell(mode: str, seeds=None) -> TaxiPhaseCell:
+    """Table 6.1's run at the budget of ``mode``: ACF on Taxi for 3k steps on 20k transitions, then the adapters."""
     pretrain = make_cell("taxi", "acf", mode=mode, seeds=seeds, steps=3_000, n_train=20_000)
     return TaxiPhaseCell(pretrain=pretrain, adapter_steps=by_mode(500, 1_000, current=mode))
 
 
-def _cube_cell(env_name: str, mode: str, seeds=None) -> CubeCell:
+def make_cube_cell(env_name: str, mode: str, seeds=None) -> CubeCell:
+    """Table 6.2's run on ``env_name`` at the budget of ``mode`` (:func:`runs` documents the budgets)."""
     return CubeCell(env_name=env_name,
                     seeds=tuple(seeds) if seeds is not None else by_mode((0,), (0, 1), current=mode),
                     n_train=by_mode(3_000, 15_000, current=mode), n_eval=by_mode(2_000, 3_000, current=mode),
@@ -381,9 +385,9 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
     out = []
     for domain in wanted:
         if domain == "taxi":
-            out.append(_taxi_cell(mode, seeds=by_mode((0,), (0, 1), current=mode)))
+            out.append(make_taxi_cell(mode, seeds=by_mode((0,), (0, 1), current=mode)))
         else:
-            out.append(_cube_cell(domain, mode))
+            out.append(make_cube_cell(domain, mode))
     return out
 
 
