@@ -1,0 +1,82 @@
+"""Reading Chapter 3's random searches and tuned runs: table rows and verdicts.
+
+Nothing here trains. The searches are the Optuna journals of :mod:`actlib.experiments.tuning`
+(``data/tuning/``); the tuned runs are the stored results ``ch3_<domain>_<method>_tuned``
+(:mod:`actlib.experiments.chapter3`), read only when current (:func:`actlib.results.lookup`).
+
+Verdict rule (the one of :func:`actlib.experiments.ladder_report.compare`): tuned ACF *beats* a
+tuned baseline when every ACF seed's mean diagonal R² on the reported evaluation set is above
+every baseline seed's, *loses* when every one is below, and *ties* otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
+from actlib.experiments.factorization import DOMAINS, METHODS, make_cell
+from actlib.experiments.ladder_report import compare
+from actlib.experiments.thesis_numbers import TABLE_3_2
+from actlib.experiments.tuning import TRIALS, finished_trials, summary, tuned_cell
+from actlib.results import lookup
+
+__all__ = ["tuned_diags", "search_rows", "verdicts"]
+
+
+def _seed_diags(values: dict[str, Any] | None) -> list[float] | None:
+    return None if values is None else [float(row["diag"]) for row in values["per_seed"]]
+
+
+def tuned_diags(domain: str, method: str) -> list[float] | None:
+    """Per-seed mean diagonal R² of the stored, current tuned run, or None (no finished search,
+    or the run is not stored with the search's current pick)."""
+    cell = tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
+    return None if cell is None else _seed_diags(lookup(cell, "full").values)
+
+
+def _fmt(values: Sequence[float] | None) -> str | None:
+    if not values:
+        return None
+    mean = sum(values) / len(values)
+    return f"{mean:.3f}" if len(values) == 1 else f"{mean:.3f} ({min(values):.3f}–{max(values):.3f}, n = {len(values)})"
+
+
+def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] = tuple(METHODS)) -> list[dict[str, Any]]:
+    """One row per (domain, method) with a search: trials finished, the best validation score,
+    the tuned run's test score (mean, seed range) and the untuned quick cell's, beside the thesis's."""
+    rows = []
+    for domain in domains:
+        for method in methods:
+            done = finished_trials(method, domain, mode=TUNED_MODE)
+            if not done:
+                continue
+            best = summary(method, domain, mode=TUNED_MODE)["best_validation"]
+            untuned = _seed_diags(lookup(make_cell(domain, method, mode="quick"), "quick").values)
+            rows.append({
+                "domain": domain, "method": method, "trials": f"{min(done, TRIALS)}/{TRIALS}",
+                "best validation diag": None if best is None else round(best["value"], 3),
+                "tuned: test diag": _fmt(tuned_diags(domain, method)) or ("search not finished" if done < TRIALS
+                                                                          else "not yet run"),
+                "untuned quick: test diag": _fmt(untuned) or "not stored",
+                "thesis diag": TABLE_3_2.get(method, {}).get(domain, {}).get("diag", (None,))[0],
+            })
+    return rows
+
+
+def verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") -> dict[str, str]:
+    """``{domain: sentence}``: tuned ACF against the tuned ``baseline`` on the reported data, for
+    every domain where both tuned runs are stored (the module docstring's rule)."""
+    out = {}
+    for domain in domains:
+        acf, other = tuned_diags(domain, "acf"), tuned_diags(domain, baseline)
+        if acf is None or other is None:
+            continue
+        thesis = TABLE_3_2["acf"][domain]["diag"][0]
+        out[domain] = (f"tuned ACF reaches a mean diagonal R² of {_fmt(acf)} and tuned {_NAMES[baseline]} "
+                       f"{_fmt(other)}: ACF {_VERB[compare(acf, other)]} it (the thesis's ACF: {thesis:.3f})")
+    return out
+
+
+_NAMES = {"acf": "ACF", "gcl": "GCL", "markov": "Markov", "dms": "DMS", "vae": "VAE"}
+_VERB = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above", "below": "is below"}
