@@ -26,27 +26,16 @@ Contents, by thesis section (one submodule per job; import the names from ``actl
   :func:`nmse` -- the aggregate statistics reported in the tables (IQM/IQR of Table 4.1, mean ±
   95% CI of Tables 3.1-3.3, NMSE of Figure 3.5b).
 
-Every function validates its inputs before doing any expensive work (the checks are in
-``actlib.metrics._validate``) and raises ``ValueError`` saying what it expected and what it
+Every function validates its inputs before doing any expensive work (with the shared checks of
+:mod:`actlib.checks`) and raises ``ValueError`` naming the argument, what it expected and what it
 received.
 """
 
 # The public names of __all__, then (``name as name``) names outside it that the former
 # single-module ``actlib.metrics`` also offered, so that ``from actlib.metrics import X`` keeps
-# working for every X it had: the type aliases and MIN_SAMPLES, and the private helpers.  Of
-# those, ``actlib.methods`` (camp, nms_acf, phase_nash), ``actlib.envs`` (antmaze, cube, pinball),
-# ``actlib.ddqn`` and ``actlib.abstract_mdp`` validate their own arguments with ``_as_index``,
-# ``_finite``, ``_is_real`` and ``_vector``; the tests use ``_split``, ``_Opts`` and ``_pair_r2``.
-from actlib.metrics._validate import _as_float as _as_float
-from actlib.metrics._validate import _as_index as _as_index
-from actlib.metrics._validate import _check_finite as _check_finite
-from actlib.metrics._validate import _finite as _finite
-from actlib.metrics._validate import _is_real as _is_real
-from actlib.metrics._validate import _matrix as _matrix
-from actlib.metrics._validate import _nonconstant as _nonconstant
-from actlib.metrics._validate import _same_n as _same_n
-from actlib.metrics._validate import _samples as _samples
-from actlib.metrics._validate import _vector as _vector
+# working for every X it had: the type aliases and MIN_SAMPLES, and the regressors' private
+# helpers (the tests use ``_split``, ``_Opts`` and ``_pair_r2``).  The input checks that used to be
+# re-exported here (``_as_index``, ``_finite``...) are public in :mod:`actlib.checks`.
 from actlib.metrics.alignment import factorization_scores, hungarian_align, off_ch3_lower_bound
 from actlib.metrics.dci import compactness, modularity
 from actlib.metrics.leak import axis_leak

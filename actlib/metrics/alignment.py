@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from actlib.metrics._validate import _matrix
+from actlib import checks
 
 __all__ = ["hungarian_align", "factorization_scores", "off_ch3_lower_bound"]
 
@@ -37,7 +37,7 @@ def hungarian_align(R) -> tuple[np.ndarray, np.ndarray]:
     """
     from scipy.optimize import linear_sum_assignment
 
-    r = _matrix("R", R)
+    r = checks.matrix("R", R)
     kz, ks = r.shape
     rows, cols = linear_sum_assignment(r, maximize=True)
     match = np.full(ks, -1, np.int64)
@@ -76,7 +76,7 @@ def factorization_scores(R, *, align: bool = True) -> dict[str, float]:
     Returns:
         ``{"diag", "off_ch3", "off_mean", "off_max"}`` as Python floats.
     """
-    r = _matrix("R", R, nonneg=True)
+    r = checks.matrix("R", R, nonneg=True)
     if align:
         r, _ = hungarian_align(r)
     elif r.shape[0] < r.shape[1]:
@@ -113,8 +113,7 @@ def off_ch3_lower_bound(off_max, k: int):
         off_max: the largest off-diagonal entry, in ``[0, 1]`` (a float or an array of them).
         k: the number of factors ``K >= 2``.
     """
-    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 2:
-        raise ValueError(f"k must be an integer number of factors >= 2; got {k!r}")
+    k = checks.positive_int("k", k, minimum=2)
     m = np.asarray(off_max, dtype=float)
     if not np.all(np.isfinite(m)) or np.any((m < 0) | (m > 1)):
         raise ValueError(f"off_max must lie in [0, 1]; got {off_max!r}")

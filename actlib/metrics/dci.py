@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from actlib.metrics._validate import _matrix
+from actlib import checks
 
 __all__ = ["modularity", "compactness"]
 
@@ -36,7 +36,7 @@ def modularity(importance) -> float:
     Returns:
         modularity in [0, 1].
     """
-    m = _matrix("importance", importance, nonneg=True)
+    m = checks.matrix("importance", importance, nonneg=True)
     ks = m.shape[1]
     theta = m.max(1)
     live = theta > 0
@@ -75,7 +75,7 @@ def compactness(importance) -> float:
     Returns:
         compactness in [0, 1].
     """
-    m = _matrix("importance", importance, nonneg=True)
+    m = checks.matrix("importance", importance, nonneg=True)
     total = m.sum()
     if total == 0:
         return 0.0

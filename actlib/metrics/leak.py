@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 
-from actlib.metrics._validate import _same_n, _samples
+from actlib import checks
 
 __all__ = ["axis_leak"]
 
@@ -40,11 +40,11 @@ def axis_leak(z, z_next, s, s_next, *, atol: float = 1e-8) -> np.ndarray:
     Returns:
         ``float64`` array ``[K_z, K_s]``, rows summing to 1 (over assessable factors).
     """
-    z0, _ = _samples("z", z, allow_blocks=False)
-    z1, _ = _samples("z_next", z_next, allow_blocks=False)
-    s0, _ = _samples("s", s, allow_blocks=False)
-    s1, _ = _samples("s_next", s_next, allow_blocks=False)
-    _same_n(z=z0, z_next=z1, s=s0, s_next=s1)
+    z0, _ = checks.samples("z", z, allow_blocks=False)
+    z1, _ = checks.samples("z_next", z_next, allow_blocks=False)
+    s0, _ = checks.samples("s", s, allow_blocks=False)
+    s1, _ = checks.samples("s_next", s_next, allow_blocks=False)
+    checks.same_n(z=z0, z_next=z1, s=s0, s_next=s1)
     if z0.shape != z1.shape or s0.shape != s1.shape:
         raise ValueError(
             f"z/z_next and s/s_next must have equal shapes; got {z0.shape}/{z1.shape} and "

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from actlib.metrics._validate import _same_n, _samples
+from actlib import checks
 
 __all__ = ["mi_matrix"]
 
@@ -35,11 +35,10 @@ def mi_matrix(s, z, *, n_neighbors: int = 3, seed: int = 0) -> np.ndarray:
     """
     from sklearn.feature_selection import mutual_info_regression
 
-    s2, _ = _samples("s", s, allow_blocks=False)
-    z2, _ = _samples("z", z, allow_blocks=False)
-    n = _same_n(s=s2, z=z2)
-    if not isinstance(n_neighbors, int | np.integer) or n_neighbors < 1:
-        raise ValueError(f"n_neighbors must be a positive integer; got {n_neighbors!r}")
+    s2, _ = checks.samples("s", s, allow_blocks=False)
+    z2, _ = checks.samples("z", z, allow_blocks=False)
+    n = checks.same_n(s=s2, z=z2)
+    checks.positive_int("n_neighbors", n_neighbors)
     if n <= n_neighbors:
         raise ValueError(f"need more samples than n_neighbors={n_neighbors}; got N={n}")
     out = np.empty((s2.shape[1], z2.shape[1]))

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from actlib.metrics._validate import _matrix, _nonconstant, _same_n, _samples, _vector
+from actlib import checks
 from actlib.metrics.regressors import Regressor, RegressorSettings, _check_n, _pair_r2
 
 __all__ = ["BlockSpec", "r2_matrix", "baseline_r2", "corrected_r2"]
@@ -182,13 +182,13 @@ def r2_matrix(
         activation=activation,
         knn_neighbors=knn_neighbors,
     )
-    z2, z_implied = _samples("z", z, allow_blocks=True)
-    s2, s_implied = _samples("s", s, allow_blocks=True)
-    n = _same_n(z=z2, s=s2)
+    z2, z_implied = checks.samples("z", z, allow_blocks=True)
+    s2, s_implied = checks.samples("s", s, allow_blocks=True)
+    n = checks.same_n(z=z2, s=s2)
     _check_n(n)
     zb = _blocks("z_blocks", z_blocks, z2.shape[1], z_implied)
     sb = _blocks("s_blocks", s_blocks, s2.shape[1], s_implied)
-    _nonconstant("s", s2)
+    checks.nonconstant("s", s2)
     in_blocks = [b for b in zb for _ in sb]
     out_blocks = [b for _ in zb for b in sb]
     r2 = _pair_r2(z2, s2, in_blocks, out_blocks, np.arange(len(in_blocks)), opts)
@@ -236,10 +236,10 @@ def baseline_r2(
         activation=activation,
         knn_neighbors=knn_neighbors,
     )
-    s2, implied = _samples("s", s, allow_blocks=True)
+    s2, implied = checks.samples("s", s, allow_blocks=True)
     _check_n(s2.shape[0])
     sb = _blocks("s_blocks", s_blocks, s2.shape[1], implied)
-    _nonconstant("s", s2)
+    checks.nonconstant("s", s2)
     all_cols = np.arange(s2.shape[1])
     others = [np.setdiff1d(all_cols, b) for b in sb]
     todo = [j for j, o in enumerate(others) if o.size]
@@ -277,7 +277,7 @@ def corrected_r2(R, s=None, *, baseline=None, eps: float = 1e-6, **regressor_kwa
     Returns:
         ``float64`` array ``[K_z, K_s]`` with values in [0, 1] when ``R`` is in [0, 1].
     """
-    r = _matrix("R", R)
+    r = checks.matrix("R", R)
     if (baseline is None) == (s is None):
         raise ValueError("corrected_r2 needs exactly one of s (to compute baselines) or baseline=")
     if baseline is None:
@@ -286,7 +286,7 @@ def corrected_r2(R, s=None, *, baseline=None, eps: float = 1e-6, **regressor_kwa
         raise ValueError(
             f"regressor options {sorted(regressor_kwargs)} are only used with s=, not baseline="
         )
-    b = _vector("baseline", baseline)
+    b = checks.vector("baseline", baseline)
     if b.size != r.shape[1]:
         raise ValueError(
             f"baseline must have one value per column of R ({r.shape[1]}); got {b.size}"

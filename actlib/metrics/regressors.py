@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from actlib.metrics._validate import _is_real
+from actlib import checks
 
 __all__ = ["REGRESSORS", "MIN_SAMPLES", "Regressor", "RegressorSettings"]
 
@@ -80,13 +80,10 @@ class RegressorSettings:
                 f"unknown activation {self.activation!r}: expected one of {_ACTIVATIONS}"
             )
         for key in ("hidden", "steps", "batch_size", "knn_neighbors"):
-            val = getattr(self, key)
-            if not isinstance(val, int | np.integer) or isinstance(val, bool) or val < 1:
-                raise ValueError(f"{key} must be a positive integer; got {val!r}")
+            checks.positive_int(key, getattr(self, key))
         lr, tf = self.learning_rate, self.test_fraction
-        if not _is_real(lr) or not np.isfinite(lr) or lr <= 0:
-            raise ValueError(f"learning_rate must be a positive finite number; got {lr!r}")
-        if not _is_real(tf) or not 0 < tf < 1:
+        checks.positive("learning_rate", lr)
+        if not checks.is_real(tf) or not 0 < tf < 1:
             raise ValueError(f"test_fraction must lie in (0, 1); got {tf!r}")
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from actlib.metrics._validate import _as_float, _nonconstant, _samples, _vector
+from actlib import checks
 
 __all__ = ["iqm_iqr", "mean_ci95", "seed_spread", "nmse"]
 
@@ -30,7 +30,7 @@ def iqm_iqr(x) -> tuple[float, float]:
     """
     from scipy.stats import trim_mean
 
-    a = _vector("x", x)
+    a = checks.vector("x", x)
     p25, p75 = np.percentile(a, [25, 75])
     return float(trim_mean(a, 0.25)), float(p75 - p25)
 
@@ -49,7 +49,7 @@ def mean_ci95(x) -> tuple[float, float]:
     """
     from scipy.stats import t
 
-    a = _vector("x", x)
+    a = checks.vector("x", x)
     if a.size == 1:
         return float(a[0]), float("nan")
     half = t.ppf(0.975, a.size - 1) * a.std(ddof=1) / np.sqrt(a.size)
@@ -70,7 +70,7 @@ def seed_spread(x) -> tuple[float, float, str]:
     Returns:
         ``(mean, spread, label)``, ``label`` one of ``"95% CI, n = N"``, ``"std, n = 2"``, ``"one seed"``.
     """
-    a = _vector("x", x)
+    a = checks.vector("x", x)
     if a.size >= 3:
         mean, half = mean_ci95(a)
         return mean, half, f"95% CI, n = {a.size}"
@@ -93,15 +93,15 @@ def nmse(pred, target, *, per_column: bool = False):
     Returns:
         a float, or a ``float64`` array ``[D]`` when ``per_column``.
     """
-    p, t = _as_float("pred", pred), _as_float("target", target)
+    p, t = checks.as_float("pred", pred), checks.as_float("target", target)
     if p.shape != t.shape:
         raise ValueError(f"pred and target must have the same shape; got {p.shape} and {t.shape}")
     if p.ndim == 1:
         p, t = p[:, None], t[:, None]
-    p, _ = _samples("pred", p, allow_blocks=False)
-    t, _ = _samples("target", t, allow_blocks=False)
+    p, _ = checks.samples("pred", p, allow_blocks=False)
+    t, _ = checks.samples("target", t, allow_blocks=False)
     if t.shape[0] < 2:
         raise ValueError(f"nmse needs at least 2 samples; got N={t.shape[0]}")
-    _nonconstant("target", t)
+    checks.nonconstant("target", t)
     per = ((p - t) ** 2).mean(0) / t.var(0)
     return per if per_column else float(per.mean())
