@@ -44,7 +44,8 @@ def _fmt(values: Sequence[float] | None) -> str | None:
 
 def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] = tuple(METHODS)) -> list[dict[str, Any]]:
     """One row per (domain, method) with a search: trials finished, the best validation score,
-    the tuned run's test score (mean, seed range) and the untuned quick cell's, beside the thesis's."""
+    the tuned run's test score (mean, seed range) and the untuned quick and full cells', beside the
+    thesis's."""
     rows = []
     for domain in domains:
         for method in methods:
@@ -52,13 +53,15 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
             if not done:
                 continue
             best = summary(method, domain, mode=TUNED_MODE)["best_validation"]
-            untuned = _seed_diags(lookup(make_cell(domain, method, mode="quick"), "quick").values)
+            untuned = {mode: _seed_diags(lookup(make_cell(domain, method, mode=mode), mode).values)
+                       for mode in ("quick", "full")}
             rows.append({
                 "domain": domain, "method": method, "trials": f"{min(done, TRIALS)}/{TRIALS}",
                 "best validation diag": None if best is None else round(best["value"], 3),
                 "tuned: test diag": _fmt(tuned_diags(domain, method)) or ("search not finished" if done < TRIALS
                                                                           else "not yet run"),
-                "untuned quick: test diag": _fmt(untuned) or "not stored",
+                "untuned quick: test diag": _fmt(untuned["quick"]) or "not stored",
+                "untuned full: test diag": _fmt(untuned["full"]) or "not stored",
                 "thesis diag": TABLE_3_2.get(method, {}).get(domain, {}).get("diag", (None,))[0],
             })
     return rows
