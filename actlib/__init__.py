@@ -16,6 +16,7 @@ Public API (stable names used by the chapters and tests):
 """
 
 from actlib import assets, results, tabular
+from actlib._version import __version__
 from actlib.config import by_mode, mode, seeds
 from actlib.data import (
     MLPMixing,
@@ -42,8 +43,6 @@ from actlib.metrics import (
     seed_spread,
 )
 from actlib.train import FitResult, TrainingDivergedError, fit
-
-__version__ = "0.1.0"
 
 __all__ = [
     "__version__",

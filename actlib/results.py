@@ -134,7 +134,7 @@ def provenance() -> dict[str, Any]:
     """Where a result comes from: commit, time, machine, library versions."""
     import jax
 
-    from actlib import __version__
+    from actlib._version import __version__
 
     return {
         "git_commit": _git_commit(),
