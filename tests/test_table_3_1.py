@@ -35,7 +35,7 @@ def test_the_grid_holds_aligned_matrices_and_their_table_3_2_scores():
 def test_dms_table_3_1_row_cannot_come_from_its_table_3_2_matrix():
     found = table_3_1.consistent_ranges("dms")
     assert found["n"] > 0
-    for definition, (low, high) in found["ranges"].items():
+    for definition, (low, _high) in found["ranges"].items():
         assert low > 0.45, definition  # every definition scores these nearly diagonal matrices high
     assert found["thesis"]["M"][0] < 0.3 and found["thesis"]["C"][0] < 0.3
     assert "outside every candidate's" in table_3_1.verdicts(methods=("dms",))["dms"]
