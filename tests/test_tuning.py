@@ -158,6 +158,9 @@ def test_summary_and_best_config(reference):
     assert table["best_validation"]["number"] == best["number"]
     lowest = min(complete, key=lambda row: row["final_loss"])
     assert table["best_training_loss"]["number"] == lowest["number"]
+    speed = table["throughput"]
+    assert speed["finished"] == 3 and speed["trials_per_hour"] > 0
+    assert speed["steps_share"] == pytest.approx(sum(r["steps"] for r in table["trials"]) / (3 * TINY["steps"]))
     chosen = tuning.best_config(METHOD, DOMAIN, directory=reference)
     assert chosen == tuning.config_from_params(METHOD, best["params"]) == table["best_validation"]["config"]
     cell = make_cell(DOMAIN, METHOD, mode="full", **chosen)

@@ -17,6 +17,7 @@ def test_rows_read_the_committed_searches():
         best = tuning.summary(row["method"], row["domain"])["best_validation"]["value"]
         assert row["best validation diag"] == round(best, 3)
         assert 0.0 < row["thesis diag"] <= 1.0
+        assert row["trials per hour"] > 0 and 0.0 < row["steps trained"] < 1.0  # the pruner saved steps
 
 
 @pytest.mark.parametrize("acf, markov, verb", [

@@ -700,9 +700,10 @@ def summary(method: str, domain: str, *, mode: str = "quick", directory: str | P
     """Every trial of the study as a JSON-able table, and the picks of two criteria.
 
     Returns:
-        ``{"study", "spec", "counts", "trials", "best_validation", "best_training_loss"}``:
-        ``spec`` is the study's budget and space; ``counts`` the trials per state; ``trials`` one
-        row per trial (:func:`_row`); ``best_validation`` the complete trial with the highest
+        ``{"study", "spec", "counts", "trials", "throughput", "best_validation",
+        "best_training_loss"}``: ``spec`` is the study's budget and space; ``counts`` the trials
+        per state; ``trials`` one row per trial (:func:`_row`); ``throughput`` the finished
+        trials per hour of wall time and the share of their full step budgets they trained; ``best_validation`` the complete trial with the highest
         validation score and ``best_training_loss`` the complete trial with the lowest final
         training loss (None when no trial completed), each ``{"number", "value", "final_loss",
         "config"}``.
@@ -722,8 +723,20 @@ def summary(method: str, domain: str, *, mode: str = "quick", directory: str | P
         counts[row["state"]] = counts.get(row["state"], 0) + 1
     by_loss = [r for r in complete if r["final_loss"] is not None]
     return {"study": study.study_name, "spec": study.user_attrs["spec"], "counts": counts, "trials": rows,
+            "throughput": _throughput(rows, study.user_attrs["spec"]["steps"]),
             "best_validation": pick(max(complete, key=lambda r: r["value"], default=None)),
             "best_training_loss": pick(min(by_loss, key=lambda r: r["final_loss"], default=None))}
+
+
+def _throughput(rows: list[dict[str, Any]], budget: int) -> dict[str, Any]:
+    """Trials per hour of the finished trials, and the share of their full budgets they trained
+    (what the pruner saved: 1.0 would be every trial run to the end)."""
+    done = [r for r in rows if r["state"] in ("COMPLETE", "PRUNED") and r["wall_s"] is not None]
+    hours = sum(r["wall_s"] for r in done) / 3600
+    steps = sum(r["steps"] or 0 for r in done)
+    return {"finished": len(done), "wall_h": round(hours, 3),
+            "trials_per_hour": round(len(done) / hours, 2) if hours > 0 else None,
+            "steps_share": round(steps / (budget * len(done)), 3) if done else None}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,7 +43,9 @@ def _fmt(values: Sequence[float] | None) -> str | None:
 
 
 def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] = tuple(METHODS)) -> list[dict[str, Any]]:
-    """One row per (domain, method) with a search: trials finished, the best validation score,
+    """One row per (domain, method) with a search: trials finished, the best validation score, the
+    search's speed (trials per hour; the share of the trials' full step budgets the pruner let
+    them train),
     the tuned run's test score (mean, seed range) and the untuned quick and full cells', beside the
     thesis's."""
     rows = []
@@ -52,12 +54,14 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
             done = finished_trials(method, domain, mode=TUNED_MODE)
             if not done:
                 continue
-            best = summary(method, domain, mode=TUNED_MODE)["best_validation"]
+            table = summary(method, domain, mode=TUNED_MODE)
+            best, speed = table["best_validation"], table["throughput"]
             untuned = {mode: _seed_diags(lookup(make_cell(domain, method, mode=mode), mode).values)
                        for mode in ("quick", "full")}
             rows.append({
                 "domain": domain, "method": method, "trials": f"{min(done, TRIALS)}/{TRIALS}",
                 "best validation diag": None if best is None else round(best["value"], 3),
+                "trials per hour": speed["trials_per_hour"], "steps trained": speed["steps_share"],
                 "tuned: test diag": _fmt(tuned_diags(domain, method)) or ("search not finished" if done < TRIALS
                                                                           else "not yet run"),
                 "untuned quick: test diag": _fmt(untuned["quick"]) or "not stored",
