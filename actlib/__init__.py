@@ -9,13 +9,14 @@ Public API (stable names used by the chapters and tests):
 * metrics: :func:`r2_matrix`, :func:`hungarian_align`, :func:`baseline_r2`,
   :func:`corrected_r2`, :func:`factorization_scores`, :func:`modularity`, :func:`compactness`,
   :func:`axis_leak`, :func:`mi_matrix`, :func:`iqm_iqr`, :func:`mean_ci95`, :func:`seed_spread`, :func:`nmse`
-* submodules: :mod:`actlib.assets` (external files), :mod:`actlib.results` (cached full runs),
+* submodules: :mod:`actlib.assets` (external files), :mod:`actlib.checks` (the argument checks
+  every package uses, one error style), :mod:`actlib.results` (cached full runs),
   :mod:`actlib.tabular` (tabular dynamic programming), :mod:`actlib.envs`, :mod:`actlib.nn`,
   :mod:`actlib.methods`, :mod:`actlib.viz` (imported on demand: they pull in matplotlib,
   gymnasium or minigrid)
 """
 
-from actlib import assets, results, tabular
+from actlib import assets, checks, results, tabular
 from actlib._version import __version__
 from actlib.config import by_mode, mode, seeds
 from actlib.data import (
@@ -47,6 +48,7 @@ from actlib.train import FitResult, TrainingDivergedError, fit
 __all__ = [
     "__version__",
     "assets",
+    "checks",
     "results",
     "tabular",
     "by_mode",

@@ -24,6 +24,7 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
+from actlib import checks
 from actlib.training_state import TrainingState
 
 __all__ = ["fit", "FitResult", "TrainingDivergedError", "TrainingState", "default_optimizer"]
@@ -63,18 +64,9 @@ class TrainingDivergedError(FloatingPointError):
 
 def default_optimizer(learning_rate: float = 1e-3, weight_decay: float = 1e-4) -> optax.GradientTransformation:
     """AdamW (Loshchilov & Hutter 2019), the optimiser used throughout the thesis's experiments."""
-    for name, value in (("learning_rate", learning_rate), ("weight_decay", weight_decay)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{name} must be a finite non-negative number; got {value!r}")
-    if learning_rate == 0:
-        raise ValueError("learning_rate must be positive; got 0")
+    checks.positive("learning_rate", learning_rate)
+    checks.non_negative("weight_decay", weight_decay)
     return optax.adamw(learning_rate, weight_decay=weight_decay)
-
-
-def _check_positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-    return int(value)
 
 
 def _dataset_size(data) -> int:
@@ -93,9 +85,8 @@ def _dataset_size(data) -> int:
 
 def _seed_tuple(seed, seeds) -> tuple[tuple[int, ...], bool]:
     if seeds is None:
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-            raise TypeError(f"seed must be an int; got {type(seed).__name__} (use seeds=[...] for several)")
-        return (int(seed),), False
+        seed = checks.integer("seed", seed, wrong_type=TypeError, note="use seeds=[...] for several")
+        return (seed,), False
     if seed != 0:
         raise ValueError("pass either seed=... or seeds=[...], not both")
     chosen = tuple(int(s) for s in seeds)
@@ -256,19 +247,17 @@ def fit(
         ValueError / TypeError: invalid sizes, seeds or data, before any compilation.
         TrainingDivergedError: the loss became NaN/Inf; the message names the first bad step and seed.
     """
-    if loop not in LOOPS:
-        raise ValueError(f"loop must be one of {LOOPS}; got {loop!r}")
-    if seed_batching not in SEED_BATCHINGS:
-        raise ValueError(f"seed_batching must be one of {SEED_BATCHINGS}; got {seed_batching!r}")
-    steps = _check_positive_int("steps", steps)
-    batch_size = _check_positive_int("batch_size", batch_size)
+    checks.one_of("loop", loop, LOOPS)
+    checks.one_of("seed_batching", seed_batching, SEED_BATCHINGS)
+    steps = checks.positive_int("steps", steps)
+    batch_size = checks.positive_int("batch_size", batch_size)
     n = _dataset_size(data)
     if batch_size > n:
         raise ValueError(f"batch_size ({batch_size}) is larger than the dataset (N = {n})")
     if state is not None and not isinstance(state, TrainingState):
         raise TypeError(f"state must be an actlib.training_state.TrainingState; got {type(state).__name__}")
     default_chunk = math.ceil(steps / (20 if state is None else 100))
-    chunk = _check_positive_int("chunk_size", chunk_size) if chunk_size is not None else default_chunk
+    chunk = checks.positive_int("chunk_size", chunk_size) if chunk_size is not None else default_chunk
     chunk = min(chunk, steps)
     seed_list, batched = _seed_tuple(seed, seeds)
     optimizer_given = optimizer is not None
