@@ -29,52 +29,9 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from actlib import checks
+
 State = dict[str, np.ndarray]
-
-
-def check_action(action: Any, n_actions: int) -> int:
-    """``action`` as a Python int, or a ValueError saying what is wrong with it."""
-    if isinstance(action, np.ndarray) and action.shape == ():
-        action = action.item()
-    if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
-        raise ValueError(f"action must be an integer in [0, {n_actions}); got {action!r} "
-                         f"of type {type(action).__name__}")
-    if not 0 <= int(action) < n_actions:
-        raise ValueError(f"action {int(action)} is out of range: this environment has {n_actions} "
-                         f"actions, 0..{n_actions - 1} (0 is the no-op a0)")
-    return int(action)
-
-
-def check_actions(actions: np.ndarray, n_actions: int) -> np.ndarray:
-    """A batch of actions as ``int64 [n]``, or a ValueError."""
-    actions = np.asarray(actions)
-    if actions.ndim != 1 or actions.dtype.kind not in "iu":
-        raise ValueError(f"actions must be an integer array [n]; got dtype {actions.dtype} "
-                         f"shape {actions.shape}")
-    if actions.size and (actions.min() < 0 or actions.max() >= n_actions):
-        raise ValueError(f"actions must lie in [0, {n_actions}); got values in "
-                         f"[{actions.min()}, {actions.max()}]")
-    return actions.astype(np.int64)
-
-
-def positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value <= 0:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-    return int(value)
-
-
-def probability(name: str, value: Any) -> float:
-    value = float(value)
-    if not 0.0 <= value <= 1.0:
-        raise ValueError(f"{name} must be a probability in [0, 1]; got {value}")
-    return value
-
-
-def non_negative(name: str, value: Any) -> float:
-    value = float(value)
-    if not value >= 0.0:
-        raise ValueError(f"{name} must be >= 0; got {value}")
-    return value
 
 
 def add_pixel_noise(rng: np.random.Generator, images: np.ndarray, std: float) -> np.ndarray:
@@ -116,7 +73,7 @@ class BatchEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}; "
                              f"got {render_mode!r}")
         self.render_mode = render_mode
-        self.max_steps = positive_int("max_steps", max_steps)
+        self.max_steps = checks.positive_int("max_steps", max_steps)
         self.action_space = gym.spaces.Discrete(len(self.action_names))
         self._st: State | None = None
         self._t = 0
@@ -166,7 +123,7 @@ class BatchEnv(gym.Env):
     def step(self, action):
         if self._st is None:
             raise RuntimeError("call reset() before step()")
-        action = check_action(action, self.n_actions)
+        action = checks.action(action, self.n_actions)
         self._st, reward, terminated = self.batch_step(self.np_random, self._st,
                                                        np.array([action], dtype=np.int64))
         self._t += 1

@@ -49,9 +49,8 @@ from typing import Any, ClassVar, NamedTuple
 import gymnasium as gym
 import numpy as np
 
-from actlib.envs._base import positive_int
+from actlib import checks
 from actlib.envs.options import OptionTransitions
-from actlib.metrics import _finite
 
 __all__ = ["TD3Actor", "load_td3_actor", "actor_forward", "AntmazeConfig", "Antmaze", "AntmazeOptionEnv",
            "collect_antmaze_options", "maze_xy", "OPTION_NAMES", "OPTION_DIRECTIONS", "FACTOR_NAMES"]
@@ -119,7 +118,7 @@ def actor_forward(actor: TD3Actor, obs: np.ndarray, goal: np.ndarray) -> np.ndar
     Returns:
         ``float32 [n, 8]`` (or ``[8]``) actions in ``(-1, 1)``.
     """
-    obs, goal = _finite("obs", obs, dtype=np.float32), _finite("goal", goal, dtype=np.float32)  # x is float32
+    obs, goal = checks.finite("obs", obs, dtype=np.float32), checks.finite("goal", goal, dtype=np.float32)  # x is float32
     single = obs.ndim == 1
     if obs.shape[-1:] != (29,) or goal.shape[-1:] != (2,) or obs.ndim not in (1, 2) or obs.shape[:-1] != goal.shape[:-1]:
         raise ValueError(f"actor input must be [obs (29), goal (2)] for one or n states: obs [n, 29] and goal [n, 2] "
@@ -133,7 +132,7 @@ def actor_forward(actor: TD3Actor, obs: np.ndarray, goal: np.ndarray) -> np.ndar
 
 def maze_xy(states: np.ndarray) -> np.ndarray:
     """The maze position ``(x, y)`` of 29-d ant states ``[n, 29]`` (their first two entries)."""
-    states = _finite("states", states)
+    states = checks.finite("states", states)
     if states.shape[-1:] != (29,):
         raise ValueError(f"ant states are 29-d; got shape {states.shape}")
     return states[..., :2]
@@ -141,7 +140,7 @@ def maze_xy(states: np.ndarray) -> np.ndarray:
 
 def upside_down(qpos: np.ndarray) -> bool:
     """Whether the torso's up axis points down: ``R_zz = 1 − 2 (qx² + qy²) / |q|² < 0``."""
-    qpos = _finite("qpos", qpos)
+    qpos = checks.finite("qpos", qpos)
     if qpos.ndim != 1 or qpos.size < 7:
         raise ValueError(f"qpos must be [>= 7] (x, y, z, then the torso quaternion); got shape {qpos.shape}")
     q = qpos[3:7]
@@ -175,19 +174,16 @@ class AntmazeConfig:
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
-            _finite(field.name, getattr(self, field.name))
+            checks.finite(field.name, getattr(self, field.name))
         for name in ("distance", "tolerance"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
-        positive_int("max_steps", self.max_steps)
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must lie in (0, 1]; got {self.gamma}")
-        if not self.start_margin >= 0:
-            raise ValueError(f"start_margin must be >= 0; got {self.start_margin}")
+            checks.positive(name, getattr(self, name))
+        checks.positive_int("max_steps", self.max_steps)
+        checks.real("gamma", self.gamma, low=0.0, high=1.0, low_open=True)
+        checks.non_negative("start_margin", self.start_margin)
 
 
 def _check_goal(goal) -> tuple[float, float, float]:
-    g = tuple(float(v) for v in _finite("goal", goal).ravel())
+    g = tuple(float(v) for v in checks.finite("goal", goal).ravel())
     if len(g) != 3 or not g[2] > 0:
         raise ValueError(f"goal must be (x, y, radius) with radius > 0; got {goal!r}")
     return g  # type: ignore[return-value]
@@ -261,7 +257,7 @@ class Antmaze:
 
     def wall_distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance ``[n]`` from points ``xy [n, 2]`` to the nearest wall block (0 inside one)."""
-        xy = np.atleast_2d(_finite("xy", xy))
+        xy = np.atleast_2d(checks.finite("xy", xy))
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"xy must be [2] or [n, 2]; got shape {np.shape(xy)}")
         dx = np.maximum(np.maximum(self.walls[None, :, 0] - xy[:, None, 0], xy[:, None, 0] - self.walls[None, :, 2]), 0)
@@ -281,7 +277,7 @@ class Antmaze:
             else:  # pragma: no cover - the medium maze has plenty of free floor
                 raise RuntimeError("no free start position found")
         else:
-            xy = _finite("xy", xy).reshape(-1)
+            xy = checks.finite("xy", xy).reshape(-1)
             x0, y0, x1, y1 = self.bounds
             if xy.shape != (2,) or not (x0 < xy[0] < x1 and y0 < xy[1] < y1) or self.wall_distance(xy)[0] <= 0:
                 raise ValueError(f"xy must be a maze position (x, y) on the free floor, inside ({x0}, {y0})-({x1}, {y1}) "
@@ -303,10 +299,8 @@ class Antmaze:
         if isinstance(option, np.ndarray) and option.shape == () and option.dtype.kind in "iu":
             option = option.item()
         goal = None if goal is None else _check_goal(goal)
-        _finite("goal_reward", goal_reward)
-        if isinstance(option, bool) or not isinstance(option, int | np.integer) or not 0 <= option < len(OPTION_NAMES):
-            raise ValueError(f"option must be an integer in [0, {len(OPTION_NAMES)}) ({', '.join(OPTION_NAMES)}); "
-                             f"got {option!r}")
+        checks.finite("goal_reward", goal_reward)
+        option = checks.index("option", option, len(OPTION_NAMES), note=", ".join(OPTION_NAMES))
         cfg, env = self.config, self.env
         obs = self.observe()
         target = obs[:2] + cfg.distance * OPTION_DIRECTIONS[int(option)]
@@ -364,10 +358,10 @@ class AntmazeOptionEnv(gym.Env):
                  terminate_at_goal: bool = True, max_options: int = 100, probe_initiation: bool = False,
                  actor: TD3Actor | None = None):
         self.goal = None if goal is None else _check_goal(goal)
-        self.goal_reward = float(_finite("goal_reward", goal_reward))
+        self.goal_reward = float(checks.finite("goal_reward", goal_reward))
         self.ant = Antmaze(config, actor=actor)
         self.terminate_at_goal = bool(terminate_at_goal)
-        self.max_options = positive_int("max_options", max_options)
+        self.max_options = checks.positive_int("max_options", max_options)
         self.probe_initiation = bool(probe_initiation)
         self.action_space = gym.spaces.Discrete(len(OPTION_NAMES))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (29,), np.float32)
@@ -427,10 +421,9 @@ def collect_antmaze_options(n_options_executed: int, *, seed: int, episode_lengt
     Returns:
         :class:`OptionTransitions` with ``obs == state`` (``float32 [N, 29]``), episode-major.
     """
-    n = positive_int("n_options_executed", n_options_executed)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an integer; got {seed!r}")
-    length = positive_int("episode_length", episode_length)
+    n = checks.positive_int("n_options_executed", n_options_executed)
+    checks.integer("seed", seed)
+    length = checks.positive_int("episode_length", episode_length)
     if config is not None and not isinstance(config, AntmazeConfig):
         raise TypeError(f"config must be an AntmazeConfig; got {type(config).__name__}")
     cfg = config if config is not None else AntmazeConfig()

@@ -20,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from actlib import checks
 from actlib.data import Transitions
-from actlib.envs._base import BatchEnv, check_actions, merge, positive_int
+from actlib.envs._base import BatchEnv, merge
 
 Policy = str | Sequence[float] | Callable[[np.random.Generator, np.ndarray], np.ndarray]
 
@@ -34,7 +35,7 @@ def _policy_fn(policy: Policy, n_actions: int) -> Callable[[np.random.Generator,
         return lambda rng, states: rng.integers(0, n_actions, len(states))
     if callable(policy):
         def call(rng, states):
-            actions = check_actions(np.asarray(policy(rng, states)), n_actions)
+            actions = checks.actions(np.asarray(policy(rng, states)), n_actions)
             if actions.shape != (len(states),):
                 raise ValueError(f"policy(rng, states) must return one action per state, int [{len(states)}]; got "
                                  f"shape {actions.shape}")
@@ -77,10 +78,9 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
         env = env_name
     else:
         env = make(env_name, **env_kwargs)
-    n = positive_int("n_transitions", n_transitions)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an integer; got {seed!r}")
-    length = positive_int("episode_length", env.max_steps if episode_length is None else episode_length)
+    n = checks.positive_int("n_transitions", n_transitions)
+    checks.integer("seed", seed)
+    length = checks.positive_int("episode_length", env.max_steps if episode_length is None else episode_length)
     act = _policy_fn(policy, env.n_actions)
     rng = np.random.default_rng(int(seed))
 

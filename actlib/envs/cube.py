@@ -72,9 +72,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from actlib import checks
 from actlib.data import MLPMixing, Transitions, cached_dataset, random_mlp_mixing
-from actlib.envs._base import positive_int
-from actlib.metrics import _as_index, _finite
 
 __all__ = [
     "CUBE_ENVS",
@@ -131,13 +130,13 @@ def _domain(env_name: str) -> tuple[str, int, tuple[float, float]]:
 
 def phase_names(n_cubes: int) -> tuple[str, ...]:
     """``("free", "grasp_cube0", ..., "grasp_cube<n-1>")``: phase ``p`` is named ``phase_names[p]``."""
-    n_cubes = positive_int("n_cubes", n_cubes)
+    n_cubes = checks.positive_int("n_cubes", n_cubes)
     return ("free",) + tuple(f"grasp_cube{i}" for i in range(n_cubes))
 
 
 def factor_blocks(n_cubes: int) -> dict[str, tuple[int, ...]]:
     """Column blocks of ``state``: ``{"effector": (0, 1, 2), "cube0": (3, 4, 5), ...}``."""
-    n_cubes = positive_int("n_cubes", n_cubes)
+    n_cubes = checks.positive_int("n_cubes", n_cubes)
     blocks = {"effector": (0, 1, 2)}
     blocks.update({f"cube{i}": tuple(range(3 + 3 * i, 6 + 3 * i)) for i in range(n_cubes)})
     return blocks
@@ -153,7 +152,7 @@ def mixing(env_name: str) -> MLPMixing:
 def observe(env_name: str, state: np.ndarray) -> np.ndarray:
     """``obs = mixing((state - centre) * 10)``: ``state`` float ``[N, 3 + 3 n]`` -> float32 ``[N, 12 + 12 n]``."""
     _, n_cubes, _ = _domain(env_name)
-    state = _finite("state", state, dtype=np.float32)
+    state = checks.finite("state", state, dtype=np.float32)
     if state.ndim != 2 or state.shape[1] != 3 + 3 * n_cubes:
         raise ValueError(f"state of {env_name} must be [N, {3 + 3 * n_cubes}] (effector and cube positions); "
                          f"got shape {state.shape}")
@@ -178,7 +177,7 @@ def phase_labels(effector, cubes, contact, *, grasp_radius: float = GRASP_RADIUS
     Returns:
         int32 ``[N]``: 0 for free motion, ``1 + i`` while cube ``i`` is grasped.
     """
-    effector, cubes, contact = (_finite(k, x) for k, x in (("effector", effector), ("cubes", cubes), ("contact", contact)))
+    effector, cubes, contact = (checks.finite(k, x) for k, x in (("effector", effector), ("cubes", cubes), ("contact", contact)))
     if effector.ndim != 2 or effector.shape[1] != 3:
         raise ValueError(f"effector must be [N, 3]; got shape {effector.shape}")
     if cubes.ndim != 3 or cubes.shape[0] != effector.shape[0] or cubes.shape[2] != 3 or cubes.shape[1] < 1:
@@ -209,13 +208,12 @@ def fill_phase_gaps(phase, episode, max_gap: int = MAX_GAP) -> np.ndarray:
     Returns:
         int32 ``[N]`` a copy of ``phase`` with those gaps filled.
     """
-    phase, episode = _as_index("phase", phase), _as_index("episode", episode)
+    phase, episode = checks.as_index("phase", phase), checks.as_index("episode", episode)
     if phase.ndim != 1 or episode.shape != phase.shape:
         raise ValueError(f"phase and episode must both be [N]; got shapes {phase.shape} and {episode.shape}")
     if np.any(np.diff(episode) < 0):
         raise ValueError("episode must be non-decreasing (transitions are stored in episode order)")
-    if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer) or max_gap < 0:
-        raise ValueError(f"max_gap must be a non-negative integer; got {max_gap!r}")
+    checks.integer("max_gap", max_gap, minimum=0)
     out = phase.astype(np.int32).copy()
     if out.size == 0 or max_gap == 0:
         return out
@@ -429,9 +427,7 @@ def segments(data: CubeData, kappa: int) -> Segments:
     """
     if not isinstance(data, CubeData):
         raise TypeError(f"segments expects a CubeData; got {type(data).__name__}")
-    if isinstance(kappa, bool) or not isinstance(kappa, int | np.integer) or not 1 <= kappa <= len(data):
-        raise ValueError(f"kappa must be an integer in [1, {len(data)}]; got {kappa!r}")
-    kappa = int(kappa)
+    kappa = checks.integer("kappa", kappa, minimum=1, maximum=len(data))
     n = len(data)
     t = np.arange(n - kappa + 1)
     t = t[data.episode[t] == data.episode[t + kappa - 1]]
@@ -597,19 +593,13 @@ def collect_cube(env_name: str, n_steps: int, *, seed: int, action_noise: float 
         arrays (a cache hit reports the stored rate).
     """
     _domain(env_name)
-    for name, value, low in (("n_steps", n_steps, 1), ("episode_steps", episode_steps, 1)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise TypeError(f"seed must be an integer; got {seed!r}")
-    if not 0.0 <= float(action_noise):
-        raise ValueError(f"action_noise must be >= 0; got {action_noise}")
-    if not 0.0 <= float(p_random_action) <= 1.0:
-        raise ValueError(f"p_random_action must be in [0, 1]; got {p_random_action}")
-    if not (np.isfinite(grasp_radius) and grasp_radius > 0):  # the phase rule runs after the simulation
-        raise ValueError(f"grasp_radius must be a finite number > 0; got {grasp_radius}")
-    if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer) or max_gap < 0:
-        raise ValueError(f"max_gap must be a non-negative integer; got {max_gap!r}")
+    checks.positive_int("n_steps", n_steps)
+    checks.positive_int("episode_steps", episode_steps)
+    checks.integer("seed", seed, wrong_type=TypeError)
+    checks.non_negative("action_noise", action_noise)
+    checks.probability("p_random_action", p_random_action)
+    checks.positive("grasp_radius", grasp_radius)  # the phase rule runs after the simulation
+    checks.integer("max_gap", max_gap, minimum=0)
     kwargs = dict(seed=int(seed), action_noise=float(action_noise), p_random_action=float(p_random_action),
                   episode_steps=int(episode_steps), grasp_radius=float(grasp_radius), max_gap=int(max_gap))
     if not cache:

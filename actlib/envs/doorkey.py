@@ -55,8 +55,9 @@ import numpy as np
 from minigrid.core.world_object import Door, Key
 from minigrid.envs import DoorKeyEnv
 
+from actlib import checks
 from actlib.envs import _minigrid as mg
-from actlib.envs._base import BatchEnv, State, positive_int, probability
+from actlib.envs._base import BatchEnv, State
 
 # Our action index -> Minigrid's native action (done=6, left=0, right=1, forward=2, pickup=3, toggle=5).
 NATIVE_ACTIONS = (6, 0, 1, 2, 3, 5)
@@ -87,13 +88,13 @@ class DoorKey(BatchEnv):
                  terminate_at_goal: bool = True, max_steps: int = 100,
                  render_mode: str | None = None, render_tile_size: int = 32, reclosable_door: bool = True):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
-        self.size = positive_int("size", size)
+        self.size = checks.positive_int("size", size)
         if self.size < 5:
             raise ValueError(f"DoorKey needs size >= 5; got {size}")
-        self.tile_size = positive_int("tile_size", tile_size)
-        self.render_tile_size = positive_int("render_tile_size", render_tile_size)
+        self.tile_size = checks.positive_int("tile_size", tile_size)
+        self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
         self.exploring_starts = bool(exploring_starts)
-        probs = np.array([probability("stage_probs", p) for p in stage_probs], np.float64)
+        probs = np.array([checks.probability("stage_probs", p) for p in stage_probs], np.float64)
         if probs.shape != (4,) or not np.isclose(probs.sum(), 1.0):
             raise ValueError(f"stage_probs must be 4 probabilities summing to 1; got {stage_probs}")
         self.stage_probs = probs

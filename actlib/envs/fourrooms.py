@@ -33,8 +33,9 @@ import gymnasium as gym
 import numpy as np
 from minigrid.envs import FourRoomsEnv
 
+from actlib import checks
 from actlib.envs import _minigrid as mg
-from actlib.envs._base import BatchEnv, State, positive_int
+from actlib.envs._base import BatchEnv, State
 
 GRID = 19
 # Moving actions -> direction of the move, as an offset added to the heading (mod 4).
@@ -58,8 +59,8 @@ class FourRooms(BatchEnv):
     def __init__(self, *, tile_size: int = 3, terminate_at_goal: bool = True, max_steps: int = 100,
                  render_mode: str | None = None, render_tile_size: int = 32):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
-        self.tile_size = positive_int("tile_size", tile_size)
-        self.render_tile_size = positive_int("render_tile_size", render_tile_size)
+        self.tile_size = checks.positive_int("tile_size", tile_size)
+        self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
         self.terminate_at_goal = bool(terminate_at_goal)
         side = GRID * self.tile_size
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)

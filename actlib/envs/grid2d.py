@@ -28,7 +28,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from actlib.envs._base import BatchEnv, State, add_pixel_noise, non_negative, positive_int, upscale
+from actlib import checks
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, upscale
 
 # (dx, dy) per action: noop, up, down, left, right.
 MOVES = np.array([[0, 0], [0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)
@@ -75,13 +76,13 @@ class Grid2D(BatchEnv):
                  noise_std: float = 0.05, max_steps: int = 100, render_mode: str | None = None,
                  render_scale: int = 10):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
-        self.size = positive_int("size", size)
+        self.size = checks.positive_int("size", size)
         if self.size < 2:
             raise ValueError(f"size must be >= 2; got {size}")
-        self.cell_px = positive_int("cell_px", cell_px)
-        self.blur_sigma = non_negative("blur_sigma", blur_sigma)
-        self.noise_std = non_negative("noise_std", noise_std)
-        self.render_scale = positive_int("render_scale", render_scale)
+        self.cell_px = checks.positive_int("cell_px", cell_px)
+        self.blur_sigma = checks.non_negative("blur_sigma", blur_sigma)
+        self.noise_std = checks.non_negative("noise_std", noise_std)
+        self.render_scale = checks.positive_int("render_scale", render_scale)
         side = self.size * self.cell_px
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 1), np.uint8)
         # Clean (blurred, noise-free) image of every cell, indexed by y * size + x.

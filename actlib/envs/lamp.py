@@ -36,15 +36,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from actlib.envs._base import (
-    BatchEnv,
-    State,
-    add_pixel_noise,
-    non_negative,
-    positive_int,
-    probability,
-    upscale,
-)
+from actlib import checks
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, upscale
 
 SIDE = 32
 LIGHT_COLOURS = {
@@ -111,10 +104,10 @@ class Lamp(BatchEnv):
         if n_colours not in LIGHT_COLOURS:
             raise ValueError(f"n_colours must be one of {sorted(LIGHT_COLOURS)}; got {n_colours!r}")
         self.n_colours = int(n_colours)
-        self.p_flip = probability("p_flip", p_flip)
-        self.hue_drift = non_negative("hue_drift", hue_drift)
-        self.noise_std = non_negative("noise_std", noise_std)
-        self.render_scale = positive_int("render_scale", render_scale)
+        self.p_flip = checks.probability("p_flip", p_flip)
+        self.hue_drift = checks.non_negative("hue_drift", hue_drift)
+        self.noise_std = checks.non_negative("noise_std", noise_std)
+        self.render_scale = checks.positive_int("render_scale", render_scale)
         self._light = np.array(LIGHT_COLOURS[self.n_colours], np.float32)
         self.observation_space = gym.spaces.Box(0, 255, (SIDE, SIDE, 3), np.uint8)
         self._front, self._transparency = self._layers()

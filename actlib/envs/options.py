@@ -27,6 +27,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from actlib import checks
+
 __all__ = ["BatchStep", "OptionTransitions"]
 
 _ARRAY_FIELDS = ("obs", "next_obs", "state", "next_state", "option", "reward", "duration",
@@ -93,9 +95,8 @@ class OptionTransitions:
             if not isinstance(names, tuple) or not all(isinstance(s, str) for s in names) or not names:
                 raise TypeError(f"OptionTransitions.{name} must be a non-empty tuple of str; got {names!r}")
         gamma = self.gamma
-        if isinstance(gamma, bool) or not isinstance(gamma, float | int | np.floating) or not 0.0 < gamma <= 1.0:
-            raise ValueError(f"OptionTransitions.gamma must be a float in (0, 1]; got {gamma!r}")
-        object.__setattr__(self, "gamma", float(gamma))
+        gamma = checks.real("OptionTransitions.gamma", gamma, low=0.0, high=1.0, low_open=True)
+        object.__setattr__(self, "gamma", gamma)
         lengths = {name: getattr(self, name).shape[0] for name in _ARRAY_FIELDS}
         if len(set(lengths.values())) != 1:
             raise ValueError(f"OptionTransitions fields must share the leading dimension N; got {lengths}")

@@ -61,9 +61,8 @@ from typing import Any, ClassVar, NamedTuple
 import gymnasium as gym
 import numpy as np
 
-from actlib.envs._base import non_negative, positive_int
+from actlib import checks
 from actlib.envs.options import BatchStep, OptionTransitions
-from actlib.metrics import _finite
 
 __all__ = ["PinballLayout", "parse_layout", "load_layout", "LAYOUTS", "physics_step", "step_reward", "capsule_free",
            "segment_polygon_distance", "point_in_obstacle", "free_positions", "render_observations", "render_picture", "PinballOptionConfig", "initiation", "option_targets",
@@ -213,7 +212,7 @@ def load_layout(layout: str | os.PathLike | PinballLayout) -> PinballLayout:
 # ------------------------------------------------------------------------------------------------
 def _rows(name: str, x, width: int, *, exact: bool = True, n: int | None = None) -> np.ndarray:
     """``x`` as a finite float64 ``[n, width]`` array (``[n, >= width]`` unless ``exact``), else a ValueError."""
-    a = _finite(name, x)
+    a = checks.finite(name, x)
     if a.ndim != 2 or (a.shape[1] != width if exact else a.shape[1] < width) or (n is not None and len(a) != n):
         rows = "n" if n is None else str(n)
         raise ValueError(f"{name} must be [{rows}, {width if exact else f'>= {width}'}]; got shape {a.shape}")
@@ -314,8 +313,7 @@ def physics_step(layout: PinballLayout, state: np.ndarray, action: np.ndarray, *
     """
     state = _rows("state", state, 4)
     act = np.clip(_rows("action", action, 2, n=len(state)), -MAX_ACTION, MAX_ACTION)
-    if not (np.isfinite(max_speed) and max_speed > 0):
-        raise ValueError(f"max_speed must be a finite number > 0; got {max_speed}")
+    checks.positive("max_speed", max_speed)
     goal = _check_goal(goal)
     pos, vel = state[:, :2].copy(), state[:, 2:].copy()
     vel = np.clip(vel + act / 5.0, -max_speed, max_speed)
@@ -398,7 +396,7 @@ def render_observations(rng: np.random.Generator | None, layout: PinballLayout, 
     ``rng`` may be ``None`` only when ``noise_std == 0``.
     """
     states = _rows("states", states, 2, exact=False)
-    size, noise_std = positive_int("size", size), non_negative("noise_std", _finite("noise_std", noise_std))
+    size, noise_std = checks.positive_int("size", size), checks.non_negative("noise_std", noise_std)
     if noise_std > 0 and not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy Generator when noise_std > 0; got {type(rng).__name__}")
     background = 0.5 * _cached_layer(layout, size)
@@ -453,7 +451,7 @@ class PinballOptionConfig:
     def __post_init__(self):
         for field in dataclasses.fields(self):
             if getattr(self, field.name) is not None:
-                _finite(field.name, getattr(self, field.name))
+                checks.finite(field.name, getattr(self, field.name))
         if not self.step > 0:
             raise ValueError(f"step must be > 0; got {self.step}")
         if not self.max_action > 0:
@@ -462,7 +460,7 @@ class PinballOptionConfig:
             raise ValueError(f"tolerance must be > 0 or None; got {self.tolerance}")
         if self.velocity_tolerance is not None and not self.velocity_tolerance > 0:
             raise ValueError(f"velocity_tolerance must be > 0 or None; got {self.velocity_tolerance}")
-        positive_int("max_steps", self.max_steps)
+        checks.positive_int("max_steps", self.max_steps)
 
     @property
     def tol(self) -> float:
@@ -548,7 +546,7 @@ def run_options(layout: PinballLayout, states: np.ndarray, options: np.ndarray, 
     if not 0.0 < gamma <= 1.0:
         raise ValueError(f"gamma must lie in (0, 1]; got {gamma}")
     for name, value in (("thrust_cost", thrust_cost), ("step_cost", step_cost), ("goal_reward", goal_reward)):
-        _finite(name, value)
+        checks.finite(name, value)
     pid = _pid_init(targets)
     n = len(states)
     running = np.ones(n, bool)
@@ -582,7 +580,7 @@ def run_options(layout: PinballLayout, states: np.ndarray, options: np.ndarray, 
 def _check_goal(goal) -> tuple[float, float, float] | None:
     if goal is None:
         return None
-    g = tuple(float(v) for v in _finite("goal", goal).ravel())
+    g = tuple(float(v) for v in checks.finite("goal", goal).ravel())
     if len(g) != 3 or not g[2] > 0:
         raise ValueError(f"goal must be (x, y, radius) with radius > 0; got {goal!r}")
     return g  # type: ignore[return-value]
@@ -620,15 +618,15 @@ class Pinball(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         self.layout = load_layout(layout)
-        self.obs_size = positive_int("obs_size", obs_size)
-        self.noise_std = non_negative("noise_std", _finite("noise_std", noise_std))
-        self.ball_min_px = non_negative("ball_min_px", _finite("ball_min_px", ball_min_px))
+        self.obs_size = checks.positive_int("obs_size", obs_size)
+        self.noise_std = checks.non_negative("noise_std", noise_std)
+        self.ball_min_px = checks.non_negative("ball_min_px", ball_min_px)
         self.goal = _check_goal(goal) if goal is not None else tuple(self.layout.target)
         self.terminate_at_goal = bool(terminate_at_goal)
-        self.max_steps = positive_int("max_steps", max_steps)
+        self.max_steps = checks.positive_int("max_steps", max_steps)
         for name, value in (("max_speed", max_speed), ("thrust_cost", thrust_cost), ("step_cost", step_cost),
                             ("goal_reward", goal_reward), ("gamma", gamma)):
-            _finite(name, value)
+            checks.finite(name, value)
         if not max_speed > 0:
             raise ValueError(f"max_speed must be > 0; got {max_speed}")
         self.max_speed = float(max_speed)
@@ -640,7 +638,7 @@ class Pinball(gym.Env):
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must lie in (0, 1]; got {gamma}")
         self.gamma = float(gamma)
-        self.render_mode, self.render_size = render_mode, positive_int("render_size", render_size)
+        self.render_mode, self.render_size = render_mode, checks.positive_int("render_size", render_size)
         self.action_space = gym.spaces.Box(-MAX_ACTION, MAX_ACTION, (2,), np.float32)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (self.obs_size, self.obs_size), np.float32)
         self._state: np.ndarray | None = None
@@ -650,7 +648,7 @@ class Pinball(gym.Env):
     def sample_free_states(self, rng: np.random.Generator, n: int, *, require_option: bool = True) -> np.ndarray:
         """``n`` exploring starts ``float64 [n, 4]``: uniform free positions, zero velocity (and, if
         ``require_option``, at least one option can be initiated there)."""
-        n = positive_int("n", n)
+        n = checks.positive_int("n", n)
         out = np.empty((0, 4))
         for _ in range(1000):
             p = rng.uniform(0.0, 1.0, (max(2 * n, 64), 2))
@@ -685,7 +683,7 @@ class Pinball(gym.Env):
         if "goal" in options:
             self.goal = _check_goal(options["goal"])
         if options.get("state") is not None:
-            state = _finite("state", options["state"]).reshape(-1)
+            state = checks.finite("state", options["state"]).reshape(-1)
             if state.shape != (4,):
                 raise ValueError(f"state must be (x, y, vx, vy); got {options['state']!r}")
             if not free_positions(state[None, :2], self.layout)[0]:
@@ -699,7 +697,7 @@ class Pinball(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        action = _finite("action", action)
+        action = checks.finite("action", action)
         if action.shape != (2,):
             raise ValueError(f"action must be a finite (Δvx, Δvy) pair in [-1, 1]^2; got {action!r}")
         nxt, hit = physics_step(self.layout, self._state[None], action[None], max_speed=self.max_speed, goal=self.goal)
@@ -785,9 +783,8 @@ def collect_pinball_options(n_options_executed: int, *, seed: int, layout: str |
         :class:`OptionTransitions`, episode-major (rows sorted by episode, then time); within an
         episode ``next_obs[t] == obs[t + 1]`` (same noisy image).
     """
-    n = positive_int("n_options_executed", n_options_executed)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an integer; got {seed!r}")
+    n = checks.positive_int("n_options_executed", n_options_executed)
+    checks.integer("seed", seed)
     if options is not None and not isinstance(options, PinballOptionConfig):
         raise TypeError(f"options must be a PinballOptionConfig; got {type(options).__name__}")
     config = options if options is not None else PinballOptionConfig()
@@ -812,8 +809,8 @@ def _collect(n: int, seed: int, *, layout, episode_length: int, n_envs: int, obs
     env = Pinball(layout, obs_size=obs_size, noise_std=noise_std, options=options, max_speed=max_speed,
                   thrust_cost=thrust_cost, step_cost=step_cost, gamma=gamma)
     lay, cfg = env.layout, options
-    length = positive_int("episode_length", episode_length)
-    m = min(positive_int("n_envs", n_envs), -(-n // length))
+    length = checks.positive_int("episode_length", episode_length)
+    m = min(checks.positive_int("n_envs", n_envs), -(-n // length))
     rng = np.random.default_rng(seed)
 
     def render(s):
@@ -921,9 +918,7 @@ class PinballOptionEnv(Pinball):
     def step(self, action):
         if isinstance(action, np.ndarray) and action.shape == ():
             action = action.item()
-        if isinstance(action, bool) or not isinstance(action, int | np.integer):
-            raise ValueError(f"action must be an option index in [0, {len(OPTION_NAMES)}); got {action!r}")
-        return self.execute_option(int(action))
+        return self.execute_option(checks.index("action", action, len(OPTION_NAMES), note="an option index"))
 
 
 class PinballOptionBatch:
@@ -944,7 +939,7 @@ class PinballOptionBatch:
             raise ValueError(f"observation must be 'pixels' or 'state'; got {observation!r}")
         self.env = Pinball(layout, obs_size=obs_size, noise_std=noise_std, goal=goal, options=options, gamma=gamma,
                            thrust_cost=thrust_cost, step_cost=step_cost, goal_reward=goal_reward, max_speed=max_speed)
-        self.n_envs, self.max_options = positive_int("n_envs", n_envs), positive_int("max_options", max_options)
+        self.n_envs, self.max_options = checks.positive_int("n_envs", n_envs), checks.positive_int("max_options", max_options)
         self.observation = observation
         self.n_options = len(OPTION_NAMES)
         self.obs_dim = obs_size * obs_size if observation == "pixels" else 4

@@ -63,15 +63,8 @@ import functools
 import gymnasium as gym
 import numpy as np
 
-from actlib.envs._base import (
-    BatchEnv,
-    State,
-    add_pixel_noise,
-    merge,
-    non_negative,
-    positive_int,
-    probability,
-)
+from actlib import checks
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, merge
 
 SIZE = 5
 DEPOTS = np.array([[0, 0], [4, 0], [0, 4], [3, 4]], dtype=np.int64)  # (x, y) of R, G, Y, B
@@ -219,7 +212,7 @@ class Taxi(BatchEnv):
                  render_mode: str | None = None, render_cell_px: int = 32, starts: str = "depots",
                  dropoff: str = "depot"):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
-        self.p_riding = probability("p_riding", p_riding)
+        self.p_riding = checks.probability("p_riding", p_riding)
         if starts not in STARTS:
             raise ValueError(f"starts must be one of {STARTS}; got {starts!r}")
         if dropoff not in DROPOFFS:
@@ -227,11 +220,11 @@ class Taxi(BatchEnv):
         self.starts, self.dropoff = starts, dropoff
         # The passenger can wait off the depots: index images by its cell, not by a depot.
         self._anywhere = starts == "visgrid" or dropoff == "anywhere"
-        self.cell_px = positive_int("cell_px", cell_px)
-        self.border_px = positive_int("border_px", border_px)
-        self.noise_std = non_negative("noise_std", noise_std)
+        self.cell_px = checks.positive_int("cell_px", cell_px)
+        self.border_px = checks.positive_int("border_px", border_px)
+        self.noise_std = checks.non_negative("noise_std", noise_std)
         self.terminate_on_delivery = bool(terminate_on_delivery)
-        self.render_cell_px = positive_int("render_cell_px", render_cell_px)
+        self.render_cell_px = checks.positive_int("render_cell_px", render_cell_px)
         side = SIZE * self.cell_px + 2 * self.border_px
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._table = self._render_table()

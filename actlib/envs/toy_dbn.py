@@ -105,8 +105,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.data import MLPMixing, random_mlp_mixing
-from actlib.envs._base import BatchEnv, State, check_actions, non_negative, positive_int
+from actlib.envs._base import BatchEnv, State
 
 __all__ = [
     "DBNDomain",
@@ -202,7 +203,7 @@ class DBNDomain:
         """A copy with some parameters changed (e.g. ``c=0.3``); graphs and weights are kept."""
         for key in ("rho", "c", "b", "sigma"):
             if key in changes:
-                changes[key] = non_negative(key, changes[key])
+                changes[key] = checks.non_negative(key, changes[key])
         if changes.get("sigma", self.sigma) <= 0:
             raise ValueError("sigma must be > 0 (the transition density needs noise)")
         return dataclasses.replace(self, **changes)
@@ -272,7 +273,7 @@ def _actions(d: DBNDomain, a, n: int) -> np.ndarray:
         a = np.full(n, a)
     if a.shape != (n,):
         raise ValueError(f"actions must be an integer scalar or array [{n}]; got shape {a.shape}")
-    return check_actions(a, d.n_actions)
+    return checks.actions(a, d.n_actions)
 
 
 def mean_next_state(domain: str | DBNDomain, s, a):
@@ -362,7 +363,7 @@ class ToyDBN(BatchEnv):
         self.observation_space = gym.spaces.Box(-big, big, (OBS_DIM,), np.float32)
 
     def batch_reset(self, rng, n):
-        n = positive_int("n", n)
+        n = checks.positive_int("n", n)
         return {"s": rng.uniform(-START_RANGE, START_RANGE, (n, self.n_factors))}
 
     def batch_step(self, rng, st, actions):
@@ -557,7 +558,7 @@ class ReferenceDBNDomain:
         if unknown:
             raise TypeError(f"ReferenceDBNDomain.replace got unknown parameters {unknown}; "
                             "expected step, b, sigma or obs_noise")
-        changes = {key: non_negative(key, value) for key, value in changes.items()}
+        changes = {key: checks.non_negative(key, value) for key, value in changes.items()}
         if changes.get("sigma", self.sigma) <= 0:
             raise ValueError("sigma must be > 0 (the transition density needs noise)")
         return dataclasses.replace(self, **changes)
@@ -649,12 +650,12 @@ class ReferenceToyDBN(ToyDBN):
         if changes:
             self.domain = self.domain.replace(**changes)
         self.factor_names, self.action_names = self.domain.factor_names, self.domain.action_names
-        BatchEnv.__init__(self, max_steps=positive_int("max_steps", max_steps), render_mode=render_mode)
+        BatchEnv.__init__(self, max_steps=checks.positive_int("max_steps", max_steps), render_mode=render_mode)
         big = np.finfo(np.float32).max
         self.observation_space = gym.spaces.Box(-big, big, (OBS_DIM,), np.float32)
 
     def batch_reset(self, rng, n):
-        return {"s": rng.standard_normal((positive_int("n", n), self.n_factors))}
+        return {"s": rng.standard_normal((checks.positive_int("n", n), self.n_factors))}
 
     def batch_step(self, rng, st, actions):
         m = self.domain.mean_next_state(st["s"], actions)
