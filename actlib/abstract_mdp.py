@@ -38,15 +38,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from actlib.metrics import _as_index, _finite
-from actlib.train import _check_positive_int
+from actlib import checks
 
 __all__ = ["LatentBatchEnv", "LatentGoal", "LatentOptionEnv", "abstract_state", "abstract_state_dim"]
 
 
 def abstract_state_dim(latent_dim: int, n_options: int) -> int:
     """Length of the vector encoding of ``s̄ = (ẑ, ô, z)``: ``2 d_z + n_options + 1``."""
-    latent_dim, n_options = _check_positive_int("latent_dim", latent_dim), _check_positive_int("n_options", n_options)
+    latent_dim, n_options = checks.positive_int("latent_dim", latent_dim), checks.positive_int("n_options", n_options)
     return 2 * latent_dim + n_options + 1
 
 
@@ -61,15 +60,15 @@ def abstract_state(z_prev, option_prev, z, n_options: int) -> np.ndarray:
     Returns:
         ``float32 [2 d_z + n_options + 1]`` (or ``[N, ...]``).
     """
-    n_options = _check_positive_int("n_options", n_options)
-    z_prev, z = _finite("z_prev", z_prev, dtype=np.float32), _finite("z", z, dtype=np.float32)
+    n_options = checks.positive_int("n_options", n_options)
+    z_prev, z = checks.finite("z_prev", z_prev, dtype=np.float32), checks.finite("z", z, dtype=np.float32)
     if z_prev.shape != z.shape or z.ndim not in (1, 2) or z.shape[-1] == 0:
         raise ValueError(f"z_prev and z must both be [d_z] or [N, d_z] with d_z >= 1; got {z_prev.shape} and {z.shape}")
     if np.ndim(option_prev) != z.ndim - 1 or np.shape(option_prev) != z.shape[:-1]:
         raise ValueError(f"option_prev must be an int (one latent) or int [N] (N latents); got shape "
                          f"{np.shape(option_prev)} for z of shape {z.shape}")
     try:
-        option_prev = _as_index("option_prev", option_prev, high=n_options + 1)
+        option_prev = checks.as_index("option_prev", option_prev, high=n_options + 1)
     except ValueError as error:
         raise ValueError(f"{error} (option_prev = {n_options} stands for o_⊥)") from None
     one_hot = np.eye(n_options + 1, dtype=np.float32)[option_prev]
@@ -86,7 +85,7 @@ class LatentGoal:
     """
 
     def __init__(self, latents, labels, *, k: int = 3):
-        latents = _finite("latents", latents, dtype=np.float32)
+        latents = checks.finite("latents", latents, dtype=np.float32)
         labels = np.asarray(labels)
         if latents.ndim != 2 or latents.shape[1] == 0 or labels.shape != (latents.shape[0],):
             raise ValueError(f"need latents [M, d_z] and labels bool [M]; got {latents.shape}, {labels.shape}")
@@ -94,9 +93,8 @@ class LatentGoal:
             raise ValueError(f"labels must be a bool array (goal or not); got dtype {labels.dtype}")
         if not labels.any():
             raise ValueError("no labelled goal latent: the goal set G_task was never visited in the data")
-        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= latents.shape[0]:
-            raise ValueError(f"k must be an integer in [1, M={latents.shape[0]}]; got {k!r}")
-        self.latents, self.labels, self.k = latents, labels, int(k)
+        k = checks.integer("k", k, minimum=1, maximum=latents.shape[0], note="M, the number of labelled latents")
+        self.latents, self.labels, self.k = latents, labels, k
         self._contains = jax.jit(self.contains_fn())
 
     def contains_fn(self):
@@ -112,7 +110,7 @@ class LatentGoal:
 
     def __call__(self, z) -> np.ndarray:
         """``bool [N]`` (or a bool for one ``[d_z]`` latent): is ``z`` in ``G^φ_task``?"""
-        z = _finite("z", z, dtype=np.float32)
+        z = checks.finite("z", z, dtype=np.float32)
         if z.ndim not in (1, 2) or z.shape[-1] != self.latents.shape[1]:
             raise ValueError(f"z must be [d_z] or [N, d_z] with d_z = {self.latents.shape[1]}; got shape {z.shape}")
         single = z.ndim == 1
@@ -121,7 +119,7 @@ class LatentGoal:
 
     def with_data(self, latents, labels) -> LatentGoal:
         """A goal model with more labelled latents (e.g. from ground rollouts, Algorithm 3 line 6)."""
-        latents, labels, d = _finite("latents", latents, dtype=np.float32), np.asarray(labels), self.latents.shape[1]
+        latents, labels, d = checks.finite("latents", latents, dtype=np.float32), np.asarray(labels), self.latents.shape[1]
         if latents.ndim != 2 or latents.shape[1] != d or labels.shape != latents.shape[:1] or labels.dtype != bool:
             raise ValueError(f"need latents [M, {d}] (the goal model's d_z) and labels bool [M]; got {latents.shape} "
                              f"and {labels.dtype} {labels.shape}")
@@ -130,16 +128,15 @@ class LatentGoal:
 
 def _check_task(model, goal: LatentGoal, *, goal_reward, max_options, mask_threshold, n_envs: int = 1) -> None:
     """The arguments shared by :class:`LatentOptionEnv` and :class:`LatentBatchEnv`."""
-    _check_positive_int("max_options", max_options)
-    _check_positive_int("n_envs", n_envs)
+    checks.positive_int("max_options", max_options)
+    checks.positive_int("n_envs", n_envs)
     if not isinstance(goal, LatentGoal) or goal.latents.shape[1] != model.config.latent_dim:
         raise ValueError(f"goal must be a LatentGoal over the model's {model.config.latent_dim}-d latents; got "
                          f"{type(goal).__name__}" + (f" over {goal.latents.shape[1]}-d latents"
                                                      if isinstance(goal, LatentGoal) else ""))
     if not np.isfinite(goal_reward):
         raise ValueError(f"goal_reward must be finite; got {goal_reward}")
-    if not 0.0 <= mask_threshold <= 1.0:
-        raise ValueError(f"mask_threshold must be a probability in [0, 1]; got {mask_threshold}")
+    checks.probability("mask_threshold", mask_threshold)
 
 
 def _predictor(model, goal_fn, goal_reward: float, sample: bool, threshold: float):
@@ -166,7 +163,7 @@ def _initial_mask(model, threshold: float):
 
 
 def _check_start(start_latents, latent_dim: int) -> np.ndarray:
-    start = _finite("start_latents", start_latents, dtype=np.float32)
+    start = checks.finite("start_latents", start_latents, dtype=np.float32)
     if start.ndim != 2 or start.shape[1] != latent_dim or start.shape[0] == 0:
         raise ValueError(f"start_latents must be [M, {latent_dim}] with M >= 1; got {start.shape}")
     return start
@@ -232,7 +229,7 @@ class LatentOptionEnv(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        option = int(_as_index("action", action, high=self.n_options)) if np.ndim(action) == 0 else None
+        option = int(checks.as_index("action", action, high=self.n_options)) if np.ndim(action) == 0 else None
         if option is None:
             raise ValueError(f"action must be one option index in [0, {self.n_options}); got shape {np.shape(action)}")
         if self.check_mask and not self._mask[option]:
@@ -283,7 +280,7 @@ class LatentBatchEnv:
     def step(self, options):
         from actlib.ddqn import BatchStep
 
-        options = _as_index("options", options, high=self.n_options).astype(np.int32)  # a copy: the state keeps it
+        options = checks.as_index("options", options, high=self.n_options).astype(np.int32)  # a copy: the state keeps it
         if options.shape != (self.n_envs,):
             raise ValueError(f"options must be int [n_envs] = [{self.n_envs}]; got shape {options.shape}")
         key = jax.random.key(int(self._rng.integers(2 ** 31)))

@@ -35,10 +35,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from actlib import checks
 from actlib.envs.options import BatchStep
 from actlib.methods._config import check_config_numbers
-from actlib.metrics import _as_index, _finite
-from actlib.train import _check_positive_int
 
 __all__ = ["BatchStep", "DDQNConfig", "DDQN", "DDQNState", "GymBatch", "ReplayBuffer", "TrainResult", "ddqn",
            "ddqn_targets", "evaluate", "masked_argmax", "train_ddqn"]
@@ -77,13 +76,10 @@ class DDQNConfig:
     def __post_init__(self):
         check_config_numbers(self, sizes=("hidden", "batch_size", "buffer_size", "train_every", "target_period",
                                           "epsilon_decay"))
-        if not 0 <= self.gamma < 1:
-            raise ValueError(f"gamma must be in [0, 1); got {self.gamma}")
+        checks.real("gamma", self.gamma, low=0.0, high=1.0, high_open=True)
         for name in ("learning_rate", "huber_delta"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
-        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) or self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be an integer >= 0; got {self.learning_starts!r}")
+            checks.positive(name, getattr(self, name))
+        checks.positive_int("learning_starts", self.learning_starts, minimum=0)
         if not 0 <= self.epsilon_end <= self.epsilon_start <= 1:
             raise ValueError(f"need 0 <= epsilon_end <= epsilon_start <= 1; got {self.epsilon_end}, {self.epsilon_start}")
 
@@ -164,7 +160,7 @@ class DDQN(NamedTuple):
 
 def ddqn(config: DDQNConfig, obs_dim: int, n_options: int) -> DDQN:
     """Build the agent for ``[obs_dim]`` observations and ``n_options`` options."""
-    obs_dim, n_options = _check_positive_int("obs_dim", obs_dim), _check_positive_int("n_options", n_options)
+    obs_dim, n_options = checks.positive_int("obs_dim", obs_dim), checks.positive_int("n_options", n_options)
     net = _QNetwork(tuple(config.hidden), n_options)
     optimizer = optax.adam(config.learning_rate)
 
@@ -220,7 +216,7 @@ class ReplayBuffer:
     FIELDS = ("obs", "action", "reward", "duration", "next_obs", "terminal", "next_mask")
 
     def __init__(self, capacity: int, obs_dim: int, n_options: int):
-        capacity, obs_dim, n_options = (_check_positive_int(name, value) for name, value in
+        capacity, obs_dim, n_options = (checks.positive_int(name, value) for name, value in
                                         (("capacity", capacity), ("obs_dim", obs_dim), ("n_options", n_options)))
         self.obs_dim, self.n_options = obs_dim, n_options
         self.capacity, self.size, self._next = int(capacity), 0, 0
@@ -236,8 +232,8 @@ class ReplayBuffer:
             ValueError: naming the argument that is not finite, not of shape ``[B, ...]`` as stored,
                 or (``action``) not an integer in ``[0, n_options)``; nothing is stored then.
         """
-        action = _as_index("action", action, high=self.n_options)
-        obs, next_obs, reward, duration = (_finite(name, value, dtype=np.float32) for name, value in
+        action = checks.as_index("action", action, high=self.n_options)
+        obs, next_obs, reward, duration = (checks.finite(name, value, dtype=np.float32) for name, value in
                                            (("obs", obs), ("next_obs", next_obs), ("reward", reward),
                                             ("duration", duration)))
         terminal, next_mask = np.asarray(terminal), np.asarray(next_mask)
@@ -256,7 +252,7 @@ class ReplayBuffer:
         self.size = min(self.size + b, self.capacity)
 
     def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, np.ndarray]:
-        batch_size = _check_positive_int("batch_size", batch_size)
+        batch_size = checks.positive_int("batch_size", batch_size)
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self.size, batch_size)
@@ -338,9 +334,8 @@ def train_ddqn(env, agent: DDQN, *, decisions: int, seed: int = 0, state: DDQNSt
         a :class:`TrainResult`.
     """
     c = agent.config
-    decisions = _check_positive_int("decisions", decisions)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an integer; got {seed!r}")
+    decisions = checks.positive_int("decisions", decisions)
+    checks.integer("seed", seed)
     rng = np.random.default_rng(seed)
     key = jax.random.key(seed)
     if state is None:
@@ -374,7 +369,7 @@ def evaluate(env, agent: DDQN, params, *, seed: int, max_decisions: int = 1_000)
         ``bool [B]``: whether each slot's first episode terminated (reached the goal) within
         ``max_decisions`` options.
     """
-    max_decisions = _check_positive_int("max_decisions", max_decisions)
+    max_decisions = checks.positive_int("max_decisions", max_decisions)
     obs, mask = env.reset(seed)
     done = np.zeros(env.n_envs, bool)
     success = np.zeros(env.n_envs, bool)

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from actlib import checks
 from actlib.methods._batch import noisy_latent_pair, other_indices, transition_init
 from actlib.methods._config import check_config_numbers
 from actlib.nn import FactorEnergies, PolicyHead, make_encoder
@@ -85,16 +86,13 @@ class ACFConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('encoder_hidden', 'energy_width', 'context_hidden', 'next_hidden', 'policy_hidden'))
-        if self.n_factors < 1:
-            raise ValueError(f"n_factors must be >= 1; got {self.n_factors}")
-        if self.n_actions < 2:
+        checks.positive_int("n_factors", self.n_factors)
+        if checks.positive_int("n_actions", self.n_actions) < 2:
             raise ValueError(f"ACF needs a no-op and at least one other action; got n_actions={self.n_actions}")
-        if not 0 <= self.noop_action < self.n_actions:
-            raise ValueError(f"noop_action must be in [0, {self.n_actions}); got {self.noop_action}")
-        if self.n_negatives is not None and self.n_negatives < 2:
-            raise ValueError(f"n_negatives must be None or >= 2; got {self.n_negatives}")
-        if self.noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0; got {self.noise_std}")
+        checks.index("noop_action", self.noop_action, self.n_actions)
+        if self.n_negatives is not None:
+            checks.positive_int("n_negatives", self.n_negatives, minimum=2)
+        checks.non_negative("noise_std", self.noise_std)
         weights = (self.lambda_align, self.lambda_fwd, self.lambda_inv, self.lambda_pi)
         if any(w < 0 for w in weights) or sum(weights) == 0:
             raise ValueError(f"loss weights must be >= 0 and not all 0; got {weights}")

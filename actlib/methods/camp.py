@@ -54,11 +54,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.methods._config import check_config_numbers
-from actlib.metrics import _as_index, _finite
 from actlib.nn import make_encoder
 from actlib.nn.encoders import ENCODER_KINDS
-from actlib.train import _check_positive_int
 
 __all__ = ["CAMPConfig", "CAMP", "CAMPModel", "camp", "camp_batches", "info_nce",
            "weighted_bce", "gaussian_log_density_matrix", "previous_index", "CAMP_BATCH_FIELDS"]
@@ -102,15 +101,12 @@ class CAMPConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('latent_dim', 'encoder_hidden', 'cnn_channels', 'cnn_strides', 'model_hidden'))
-        if self.latent_dim < 1 or self.n_options < 1:
-            raise ValueError(f"latent_dim and n_options must be >= 1; got {self.latent_dim}, {self.n_options}")
-        if not self.noise_std > 0:
-            raise ValueError(f"noise_std must be > 0 (it is the grounding critic's bandwidth); got {self.noise_std}")
-        if self.encoder not in ENCODER_KINDS:
-            raise ValueError(f"encoder must be one of {ENCODER_KINDS}; got {self.encoder!r}")
+        checks.positive_int("latent_dim", self.latent_dim)
+        checks.positive_int("n_options", self.n_options)
+        checks.positive("noise_std", self.noise_std)  # the grounding critic's bandwidth
+        checks.one_of("encoder", self.encoder, ENCODER_KINDS)
         for name in ("lambda_info", "lambda_init", "lambda_T", "lambda_R", "lambda_kappa"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
+            checks.non_negative(name, getattr(self, name))
 
 
 class _MLP(nn.Module):
@@ -262,9 +258,9 @@ def camp(config: CAMPConfig, obs_shape: Sequence[int], *, input_mean=None) -> CA
     if isinstance(obs_shape, str | bytes) or not hasattr(obs_shape, "__len__") or not 1 <= len(obs_shape) <= 3:
         raise ValueError(f"obs_shape must be a sequence of 1 to 3 positive ints ([d_s], [H, W] or [H, W, C]); "
                          f"got {obs_shape!r}")
-    obs_shape = tuple(_check_positive_int(f"obs_shape[{i}]", d) for i, d in enumerate(obs_shape))
+    obs_shape = tuple(checks.positive_int(f"obs_shape[{i}]", d) for i, d in enumerate(obs_shape))
     if input_mean is not None:
-        input_mean = _finite("input_mean", input_mean, dtype=np.float32)
+        input_mean = checks.finite("input_mean", input_mean, dtype=np.float32)
         if input_mean.size != math.prod(obs_shape):
             raise ValueError(f"input_mean must have the observation shape {obs_shape} (or be its flattening); "
                              f"got shape {input_mean.shape}")
@@ -356,7 +352,7 @@ def previous_index(episode) -> tuple[np.ndarray, np.ndarray]:
         ``(prev int64 [N], has_prev bool [N])``: ``prev[t] = t − 1`` where execution ``t − 1``
         belongs to the same episode, else ``t`` (and ``has_prev[t] = False``).
     """
-    episode = _as_index("episode", episode)
+    episode = checks.as_index("episode", episode)
     if episode.ndim != 1 or episode.size == 0:
         raise ValueError(f"episode must be a non-empty int [N] array; got shape {episode.shape}")
     has_prev = np.zeros(episode.shape[0], bool)
@@ -388,13 +384,13 @@ def camp_batches(data) -> dict[str, np.ndarray]:
             wrong shape or length, an option outside ``[0, n_options)`` (``n_options`` is the width
             of ``initiation``), an initiation entry other than 0/1, or a duration below 1.
     """
-    obs, next_obs = (_finite(k, _field(data, k), dtype=np.float32) for k in ("obs", "next_obs"))
-    initiation = _finite("initiation", _field(data, "initiation"))
+    obs, next_obs = (checks.finite(k, _field(data, k), dtype=np.float32) for k in ("obs", "next_obs"))
+    initiation = checks.finite("initiation", _field(data, "initiation"))
     if initiation.ndim != 2 or initiation.shape[1] == 0 or not np.isin(initiation, (0, 1)).all():
         raise ValueError(f"initiation must be a bool [N, n_options] array (0/1 entries); got shape "
                          f"{initiation.shape}")
-    option = _as_index("option", _field(data, "option"), high=initiation.shape[1]).astype(np.int32)
-    reward, duration = (_finite(k, _field(data, k), dtype=np.float32) for k in ("reward", "duration"))
+    option = checks.as_index("option", _field(data, "option"), high=initiation.shape[1]).astype(np.int32)
+    reward, duration = (checks.finite(k, _field(data, k), dtype=np.float32) for k in ("reward", "duration"))
     episode = _field(data, "episode")
     n = option.shape[0] if option.ndim == 1 else -1
     shapes = {"obs": obs.shape[:1], "next_obs": next_obs.shape[:1], "initiation": initiation.shape[:1],

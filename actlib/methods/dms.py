@@ -65,6 +65,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from actlib import checks
 from actlib.methods._batch import batch_field
 from actlib.methods._config import check_config_numbers
 from actlib.methods.vae import (
@@ -144,18 +145,12 @@ class DMSConfig:
     def __post_init__(self):
         check_config_numbers(self, sizes=('encoder_hidden', 'decoder_hidden', 'transition_hidden'))
         _check_common(self)
-        if self.n_actions < 1:
-            raise ValueError(f"n_actions must be >= 1; got {self.n_actions}")
+        checks.positive_int("n_actions", self.n_actions)
         for name in ("lambda_z", "lambda_a"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0; got {value!r}")
-        if not (math.isfinite(self.gumbel_temperature) and self.gumbel_temperature > 0):
-            raise ValueError(f"gumbel_temperature must be > 0; got {self.gumbel_temperature!r}")
-        if not (math.isfinite(self.prior_init_std) and self.prior_init_std > 0):
-            raise ValueError(f"prior_init_std must be > 0; got {self.prior_init_std!r}")
-        if not math.isfinite(self.init_graph_logit):
-            raise ValueError(f"init_graph_logit must be finite; got {self.init_graph_logit!r}")
+            checks.non_negative(name, getattr(self, name))
+        checks.positive("gumbel_temperature", self.gumbel_temperature)
+        checks.positive("prior_init_std", self.prior_init_std)
+        checks.real("init_graph_logit", self.init_graph_logit)
 
 
 class DMSModel(nn.Module):

@@ -46,6 +46,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from actlib import checks
 from actlib.methods._batch import noisy_latent_pair, other_indices, transition_init
 from actlib.methods._config import check_config_numbers
 from actlib.nn import FactorEnergies, make_encoder
@@ -81,16 +82,11 @@ class GCLConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('encoder_hidden', 'energy_width', 'context_hidden', 'next_hidden'))
-        if self.n_factors < 1:
-            raise ValueError(f"n_factors must be >= 1; got {self.n_factors}")
-        if self.n_actions < 1:
-            raise ValueError(f"n_actions must be >= 1; got {self.n_actions}")
-        if self.noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0; got {self.noise_std}")
-        if self.n_negatives < 1:
-            raise ValueError(f"n_negatives must be >= 1; got {self.n_negatives}")
-        if self.encoder not in ENCODER_KINDS:
-            raise ValueError(f"encoder must be one of {ENCODER_KINDS}; got {self.encoder!r}")
+        checks.positive_int("n_factors", self.n_factors)
+        checks.positive_int("n_actions", self.n_actions)
+        checks.non_negative("noise_std", self.noise_std)
+        checks.positive_int("n_negatives", self.n_negatives)
+        checks.one_of("encoder", self.encoder, ENCODER_KINDS)
 
 
 class GCLModel(nn.Module):

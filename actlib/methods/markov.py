@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from actlib import checks
 from actlib.methods._batch import batch_field, transition_init
 from actlib.methods._config import check_config_numbers
 from actlib.nn import make_encoder
@@ -80,17 +81,14 @@ class MarkovConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('encoder_hidden', 'inverse_hidden', 'discriminator_hidden'))
-        if self.n_factors < 1:
-            raise ValueError(f"n_factors must be >= 1; got {self.n_factors}")
-        if self.n_actions < 2:
+        checks.positive_int("n_factors", self.n_factors)
+        if checks.positive_int("n_actions", self.n_actions) < 2:
             raise ValueError(f"the inverse model needs at least 2 actions; got n_actions={self.n_actions}")
         weights = (self.lambda_inv, self.lambda_ratio, self.lambda_smooth)
         if any(not math.isfinite(w) or w < 0 for w in weights) or sum(weights) == 0:
             raise ValueError(f"loss weights must be finite, >= 0 and not all 0; got {weights}")
-        if not (math.isfinite(self.smooth_threshold) and self.smooth_threshold >= 0):
-            raise ValueError(f"smooth_threshold must be a finite number >= 0; got {self.smooth_threshold!r}")
-        if self.encoder not in ENCODER_KINDS:
-            raise ValueError(f"encoder must be one of {ENCODER_KINDS}; got {self.encoder!r}")
+        checks.non_negative("smooth_threshold", self.smooth_threshold)
+        checks.one_of("encoder", self.encoder, ENCODER_KINDS)
 
 
 class _MLP(nn.Module):

@@ -49,6 +49,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from actlib import checks
 from actlib.methods._batch import batch_field
 from actlib.methods._config import check_config_numbers
 from actlib.nn import CouplingAdapter
@@ -94,24 +95,17 @@ class NashACFConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('adapter_hidden',))
-        if self.n_factors < 2:
-            raise ValueError(f"Nash-ACF needs n_factors >= 2; got {self.n_factors}")
-        if self.n_actions < 2:
+        checks.positive_int("n_factors", self.n_factors, minimum=2)
+        if checks.positive_int("n_actions", self.n_actions) < 2:
             raise ValueError(f"Nash-ACF needs a no-op and at least one other action; got n_actions={self.n_actions}")
-        if not 0 <= self.noop_action < self.n_actions:
-            raise ValueError(f"noop_action must be in [0, {self.n_actions}); got {self.noop_action}")
-        if self.players not in PLAYERS:
-            raise ValueError(f"unknown players {self.players!r}; expected one of {PLAYERS}")
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"unknown objective {self.objective!r}; expected one of {OBJECTIVES}")
-        if self.adapter_layers < 0 or self.adapter_hidden < 1:
-            raise ValueError(f"adapter_layers must be >= 0 and adapter_hidden >= 1; got "
-                             f"{self.adapter_layers}, {self.adapter_hidden}")
-        if self.factor_disagreement not in FACTOR_DISAGREEMENTS:
-            raise ValueError(f"factor_disagreement must be one of {FACTOR_DISAGREEMENTS}; got "
-                             f"{self.factor_disagreement!r}")
-        if self.log_eps <= 0 or self.hoyer_eps <= 0:
-            raise ValueError(f"log_eps and hoyer_eps must be > 0; got {self.log_eps}, {self.hoyer_eps}")
+        checks.index("noop_action", self.noop_action, self.n_actions)
+        checks.one_of("players", self.players, PLAYERS)
+        checks.one_of("objective", self.objective, OBJECTIVES)
+        checks.positive_int("adapter_layers", self.adapter_layers, minimum=0)
+        checks.positive_int("adapter_hidden", self.adapter_hidden)
+        checks.one_of("factor_disagreement", self.factor_disagreement, FACTOR_DISAGREEMENTS)
+        checks.positive("log_eps", self.log_eps)
+        checks.positive("hoyer_eps", self.hoyer_eps)
 
     @property
     def disagreement(self) -> tuple[float, float]:

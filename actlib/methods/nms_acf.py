@@ -59,14 +59,13 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from actlib import checks
 from actlib.methods._batch import batch_field, noisy_latent_pair
 from actlib.methods._config import check_config_numbers
 from actlib.methods.acf import candidate_index
 from actlib.methods.nash_acf import SparsitySignals
-from actlib.metrics import _as_index, _finite
 from actlib.nn import FactorEnergies, make_encoder
 from actlib.nn.summary import SegmentSummary
-from actlib.train import _check_positive_int
 
 __all__ = ["NMSACFConfig", "NMSACF", "NMSACFModel", "nms_acf", "nms_losses", "score_signals", "segment_batch"]
 
@@ -116,13 +115,10 @@ class NMSACFConfig:
         check_config_numbers(self, sizes=('phase_dim', 'summary_features', 'heads', 'head_dim', 'encoder_hidden', 'energy_width', 'context_hidden', 'next_hidden', 'decoder_hidden'))
         for name in ("n_factors", "action_dim", "max_steps", "n_phases", "block", "phase_dim",
                      "summary_features", "heads", "head_dim"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
-        if self.n_negatives is not None and self.n_negatives < 2:
-            raise ValueError(f"n_negatives must be None or >= 2; got {self.n_negatives}")
-        if self.noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0; got {self.noise_std}")
+            checks.positive_int(name, getattr(self, name))
+        if self.n_negatives is not None:
+            checks.positive_int("n_negatives", self.n_negatives, minimum=2)
+        checks.non_negative("noise_std", self.noise_std)
         weights = (self.lambda_fwd, self.lambda_inv, self.lambda_decoder, self.lambda_subgoal)
         if any(w < 0 for w in weights) or sum(weights) == 0:
             raise ValueError(f"loss weights must be >= 0 and not all 0; got {weights}")
@@ -239,15 +235,15 @@ def segment_batch(obs, actions, next_obs, *, phase=None, kappa=None, mask=None,
     """
     import numpy as np
 
-    obs, next_obs, actions = (_finite(k, x, dtype=np.float32)
+    obs, next_obs, actions = (checks.finite(k, x, dtype=np.float32)
                               for k, x in (("obs", obs), ("next_obs", next_obs), ("actions", actions)))
     if obs.ndim != 2 or obs.shape != next_obs.shape or 0 in obs.shape:
         raise ValueError(f"obs and next_obs must both be [M, d_x] with M, d_x >= 1; got {obs.shape} and {next_obs.shape}")
     if actions.ndim != 3 or actions.shape[0] != obs.shape[0] or 0 in actions.shape:
         raise ValueError(f"actions must be [M, T, d_a] with M = {obs.shape[0]} and T, d_a >= 1; got {actions.shape}")
     m, t = actions.shape[:2]
-    kappa = np.full(m, t, np.int32) if kappa is None else _as_index("kappa", kappa).astype(np.int32)
-    phase = np.zeros(m, np.int32) if phase is None else _as_index("phase", phase, high=n_phases).astype(np.int32)
+    kappa = np.full(m, t, np.int32) if kappa is None else checks.as_index("kappa", kappa).astype(np.int32)
+    phase = np.zeros(m, np.int32) if phase is None else checks.as_index("phase", phase, high=n_phases).astype(np.int32)
     if kappa.shape != (m,) or kappa.min() < 1 or kappa.max() > t:
         raise ValueError(f"kappa must be int [M] = [{m}] with values in [1, T = {t}]; got shape {kappa.shape}, "
                          f"values in [{kappa.min() if kappa.size else None}, {kappa.max() if kappa.size else None}]")
@@ -255,7 +251,7 @@ def segment_batch(obs, actions, next_obs, *, phase=None, kappa=None, mask=None,
         raise ValueError(f"phase must be int [M] = [{m}]; got shape {phase.shape}")
     if mask is None:
         mask = (np.arange(t)[None] < kappa[:, None]).astype(np.float32)
-    mask = _finite("mask", mask, dtype=np.float32)
+    mask = checks.finite("mask", mask, dtype=np.float32)
     if mask.shape != (m, t) or mask.min() < 0 or mask.max() > 1:
         raise ValueError(f"mask must be [M, T] = {(m, t)} with values in [0, 1]; got shape {mask.shape}")
     return {"obs": obs, "action": actions, "next_obs": next_obs, "mask": mask, "phase": phase, "kappa": kappa}
@@ -302,7 +298,7 @@ class NMSACF(NamedTuple):
 
 def nms_acf(config: NMSACFConfig, obs_dim: int) -> NMSACF:
     """Build NMS-ACF for ``[d_x]`` feature observations (e.g. the MLP-mixed cube states)."""
-    obs_dim = _check_positive_int("obs_dim", obs_dim)
+    obs_dim = checks.positive_int("obs_dim", obs_dim)
     model = NMSACFModel(config, obs_dim)
     t, d_a = config.max_steps, config.action_dim
 
@@ -344,7 +340,7 @@ def score_signals(method: NMSACF, params, batch, *, chunk_size: int = 1024) -> S
     moves it like the discrete score differences (row i of the pulled-back ``Δ``: factor i's
     response to each action dimension).
     """
-    chunk_size = _check_positive_int("chunk_size", chunk_size)
+    chunk_size = checks.positive_int("chunk_size", chunk_size)
     if _check_segments(batch, method.config, method.model.obs_dim) < 1:
         raise ValueError("score_signals needs at least one segment; got an empty batch")
     z = method.encode(params, jnp.asarray(batch_field(batch, "obs")))

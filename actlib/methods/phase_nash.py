@@ -48,12 +48,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.methods._batch import batch_field
 from actlib.methods._config import check_config_numbers
 from actlib.methods.nash_acf import PLAYERS, bargaining_objective, player_utilities, pull_back
-from actlib.metrics import _as_index, _finite, _is_real, _vector
 from actlib.nn import CouplingAdapter
-from actlib.train import _check_positive_int
 
 __all__ = ["PHASE_OBJECTIVES", "PhaseNashConfig", "PhaseNash", "phase_nash", "stratify", "block_norms",
            "phase_utilities", "phase_objective"]
@@ -93,23 +92,19 @@ class PhaseNashConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('adapter_hidden',))
-        if self.n_factors < 2 or self.block < 1:
-            raise ValueError(f"need n_factors >= 2 and block >= 1; got {self.n_factors}, {self.block}")
-        if self.n_action_columns < 1 or self.n_phases < 1:
-            raise ValueError(f"need n_action_columns >= 1 and n_phases >= 1; got "
-                             f"{self.n_action_columns}, {self.n_phases}")
+        checks.positive_int("n_factors", self.n_factors, minimum=2)
+        checks.positive_int("block", self.block)
+        checks.positive_int("n_action_columns", self.n_action_columns)
+        checks.positive_int("n_phases", self.n_phases)
         weights = np.asarray(self.phase_weights, float)
         if weights.shape != (self.n_phases,) or (weights < 0).any() or not np.isclose(weights.sum(), 1.0):
             raise ValueError(f"phase_weights must be {self.n_phases} non-negative numbers summing to 1; "
                              f"got {self.phase_weights}")
-        if self.objective not in PHASE_OBJECTIVES:
-            raise ValueError(f"unknown objective {self.objective!r}; expected one of {PHASE_OBJECTIVES}")
-        if self.adapter_layers < 0:
-            raise ValueError(f"adapter_layers must be >= 0 (0: the linear LU adapter); got {self.adapter_layers}")
-        if self.players not in PLAYERS:
-            raise ValueError(f"unknown players {self.players!r}; expected one of {PLAYERS}")
-        if self.log_eps <= 0 or self.hoyer_eps <= 0:
-            raise ValueError(f"log_eps and hoyer_eps must be > 0; got {self.log_eps}, {self.hoyer_eps}")
+        checks.one_of("objective", self.objective, PHASE_OBJECTIVES)
+        checks.integer("adapter_layers", self.adapter_layers, minimum=0, note="0: the linear LU adapter")
+        checks.one_of("players", self.players, PLAYERS)
+        checks.positive("log_eps", self.log_eps)
+        checks.positive("hoyer_eps", self.hoyer_eps)
 
     @property
     def latent_dim(self) -> int:
@@ -137,9 +132,9 @@ def stratify(signals, phase, *, n_phases: int, rows: int, seed: int = 0) -> tupl
         ValueError: a non-positive ``n_phases`` or ``rows``, a ``phase`` that is not an integer
             ``[N]`` array in ``[0, n_phases)``, or signals that are not finite ``[N, ...]`` arrays.
     """
-    n_phases, rows = _check_positive_int("n_phases", n_phases), _check_positive_int("rows", rows)
-    phase = _as_index("phase", phase, high=n_phases)
-    fields = {k: _finite(k, v, dtype=np.float32)
+    n_phases, rows = checks.positive_int("n_phases", n_phases), checks.positive_int("rows", rows)
+    phase = checks.as_index("phase", phase, high=n_phases)
+    fields = {k: checks.finite(k, v, dtype=np.float32)
               for k, v in (signals._asdict() if hasattr(signals, "_asdict") else dict(signals)).items()}
     n = len(phase) if phase.ndim == 1 else -1
     if not fields or any(v.ndim == 0 or v.shape[0] != n for v in fields.values()):
@@ -158,7 +153,7 @@ def block_norms(hessian, delta, block: int):
 
     Returns ``([..., K, K], [..., K, C])`` with ``K = D / block``; ``block = 1`` returns the inputs.
     """
-    block = _check_positive_int("block", block)
+    block = checks.positive_int("block", block)
     if block == 1:
         return hessian, delta
     h_shape, g_shape = jnp.shape(hessian), jnp.shape(delta)
@@ -203,15 +198,14 @@ def phase_objective(utilities, *, weights, disagreement, players: str = "action+
     if missing:
         raise KeyError(f"utilities is missing the players {missing} (see phase_utilities)")
     n_phases = {jnp.shape(v)[0] if jnp.ndim(v) == 2 else None for v in utilities.values()}
-    w = _vector("weights", weights)
+    w = checks.vector("weights", weights)
     if n_phases != {w.size} or (w < 0).any():
         raise ValueError(f"weights must hold one non-negative p_φ per phase; got {w.tolist()} for utilities of "
                          f"shapes { {k: jnp.shape(v) for k, v in utilities.items()} } ([|Φ|, K] each)")
-    disagreement = tuple(float(d) for d in _vector("disagreement", disagreement))
+    disagreement = tuple(float(d) for d in checks.vector("disagreement", disagreement))
     if len(disagreement) != 2:
         raise ValueError(f"disagreement must be the pair (d_a, d_f); got {disagreement}")
-    if not (_is_real(log_eps) and np.isfinite(log_eps) and log_eps > 0):
-        raise ValueError(f"log_eps must be a finite number > 0; got {log_eps!r}")
+    checks.positive("log_eps", log_eps)
     weights = jnp.asarray(w, jnp.float32)
     per_phase = [{k: v[p] for k, v in utilities.items()} for p in range(weights.shape[0])]
 

@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from actlib import checks
 from actlib.methods._batch import batch_field
 from actlib.methods._config import check_config_numbers
 from actlib.nn import make_encoder
@@ -118,16 +119,11 @@ def reconstruction_nll(decoded, x, likelihood: str, log_std=None):
 
 def _check_common(config) -> None:
     """Validation shared by the VAE-based configs (VAE, DMS)."""
-    if config.n_factors < 1:
-        raise ValueError(f"n_factors must be >= 1; got {config.n_factors}")
-    if not (isinstance(config.beta, int | float) and math.isfinite(config.beta) and config.beta >= 0):
-        raise ValueError(f"beta must be a finite number >= 0; got {config.beta!r}")
-    if config.likelihood not in LIKELIHOODS:
-        raise ValueError(f"likelihood must be one of {LIKELIHOODS}; got {config.likelihood!r}")
-    if config.encoder not in ENCODER_KINDS:
-        raise ValueError(f"encoder must be one of {ENCODER_KINDS}; got {config.encoder!r}")
-    if config.decoder not in DECODER_KINDS:
-        raise ValueError(f"decoder must be one of {DECODER_KINDS}; got {config.decoder!r}")
+    checks.positive_int("n_factors", config.n_factors)
+    checks.non_negative("beta", config.beta)
+    checks.one_of("likelihood", config.likelihood, LIKELIHOODS)
+    checks.one_of("encoder", config.encoder, ENCODER_KINDS)
+    checks.one_of("decoder", config.decoder, DECODER_KINDS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,8 +156,7 @@ class VAEConfig:
     def __post_init__(self):
         check_config_numbers(self, sizes=('encoder_hidden', 'decoder_hidden'))
         _check_common(self)
-        if self.n_actions < 1:
-            raise ValueError(f"n_actions must be >= 1; got {self.n_actions}")
+        checks.positive_int("n_actions", self.n_actions)
 
 
 class GaussianEncoder(nn.Module):
