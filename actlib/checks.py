@@ -17,10 +17,8 @@ Rules shared by all of them:
 * **Arrays** of numbers are converted to ``float64`` (:func:`as_float`) or ``int64``
   (:func:`as_index`); text, complex, object and (for indices) float or bool arrays are refused,
   not cast.
-* The exception is ``ValueError``, except where noted: a number check (:func:`real` and its
-  shorthands) raises ``TypeError`` for an argument that is not a number at all (``None``, a list,
-  an object), as ``float()`` did; :func:`integer` takes ``wrong_type=TypeError`` where a caller's
-  contract says so (a seed).
+* The exception is ``ValueError``; :func:`integer` and :func:`real` take ``wrong_type=TypeError``
+  for an argument that is not a number at all where a caller's contract says so (a seed).
 
 The functions, by kind of argument:
 
@@ -152,7 +150,8 @@ def _interval(low: float | None, high: float | None, low_open: bool, high_open: 
 
 
 def real(name: str, value: Any, *, low: float | None = None, high: float | None = None,
-         low_open: bool = False, high_open: bool = False, what: str = "a finite number") -> float:
+         low_open: bool = False, high_open: bool = False, what: str = "a finite number",
+         wrong_type: type[Exception] = ValueError) -> float:
     """``value`` as a finite Python ``float``, optionally checked to lie in an interval.
 
     Args:
@@ -162,10 +161,11 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
         low, high: the interval's ends (``None``: unbounded); ``low_open`` / ``high_open`` make
             that end exclusive.
         what: how the expectation is named in the message.
+        wrong_type: the exception raised when ``value`` is not a number at all (``None``, a list,
+            an object); ``ValueError`` by default.
 
     Raises:
-        TypeError: ``value`` is not a number at all (``None``, a list, an object).
-        ValueError: text, ``bool``, complex, NaN / Inf or out of the interval:
+        ValueError: text, ``bool``, complex, NaN / Inf, not a number, or out of the interval:
             ``"lr must be a finite number > 0; got 0.0"``.
     """
     interval = _interval(low, high, low_open, high_open)
@@ -175,7 +175,7 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
     if isinstance(value, str | bytes | bool | np.bool_ | complex | np.complexfloating):
         raise ValueError(message)
     if not is_real(value):
-        raise TypeError(message)
+        raise wrong_type(message)
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(message)

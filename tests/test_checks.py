@@ -88,11 +88,13 @@ def test_probability_refuses_with_value_error(value):
         checks.probability("p", value)
 
 
-@pytest.mark.parametrize("value", [None, [0.5], object()])
-def test_number_checks_raise_type_error_for_non_numbers(value):
+@pytest.mark.parametrize("value", [None, [0.5], object(), np.array([0.5])])
+def test_number_checks_refuse_non_numbers(value):
     for check in (checks.probability, checks.non_negative, checks.positive):
-        with pytest.raises(TypeError, match="^p must be "):
+        with pytest.raises(ValueError, match="^p must be "):
             check("p", value)
+    with pytest.raises(TypeError, match="^p must be a finite number; got "):
+        checks.real("p", value, wrong_type=TypeError)
 
 
 def test_non_negative_and_positive():
