@@ -34,3 +34,12 @@ def test_verdicts_follow_the_seed_range_rule(monkeypatch, acf, markov, verb):
 def test_no_verdict_without_both_tuned_runs(monkeypatch):
     monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None if method == "markov" else [0.5])
     assert tuning_report.verdicts(domains=("taxi",)) == {}
+
+
+def test_pick_against_seeds_quotes_the_validation_score_and_the_seed_range(monkeypatch):
+    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: [0.4, 0.9, 0.5])
+    sentence = tuning_report.pick_against_seeds("taxi", "acf")
+    best = tuning.summary("acf", "taxi")["best_validation"]["value"]
+    assert f"scored {best:.3f} on the validation set" in sentence and "0.400–0.900" in sentence
+    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None)
+    assert tuning_report.pick_against_seeds("taxi", "acf") is None

@@ -18,10 +18,10 @@ from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
 from actlib.experiments.factorization import DOMAINS, METHODS, make_cell
 from actlib.experiments.ladder_report import compare
 from actlib.experiments.thesis_numbers import TABLE_3_2
-from actlib.experiments.tuning import TRIALS, finished_trials, summary, tuned_cell
+from actlib.experiments.tuning import TRIALS, TUNING_SEED, finished_trials, summary, tuned_cell
 from actlib.results import lookup
 
-__all__ = ["tuned_diags", "search_rows", "verdicts"]
+__all__ = ["tuned_diags", "search_rows", "verdicts", "pick_against_seeds"]
 
 
 def _seed_diags(values: dict[str, Any] | None) -> list[float] | None:
@@ -83,6 +83,17 @@ def verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") 
         out[domain] = (f"tuned ACF reaches a mean diagonal R² of {_fmt(acf)} and tuned {_NAMES[baseline]} "
                        f"{_fmt(other)}: ACF {_VERB[compare(acf, other)]} it (the thesis's ACF: {thesis:.3f})")
     return out
+
+
+def pick_against_seeds(domain: str, method: str) -> str | None:
+    """A sentence: the pick's validation score (one training seed) against its five seeds' test
+    scores, or None when the tuned run is not stored."""
+    diags = tuned_diags(domain, method)
+    if diags is None:
+        return None
+    best = summary(method, domain, mode=TUNED_MODE)["best_validation"]
+    return (f"{_NAMES[method]}'s pick on {domain} scored {best['value']:.3f} on the validation set with training "
+            f"seed {TUNING_SEED}; its {len(diags)} seeds score {min(diags):.3f}–{max(diags):.3f} on the evaluation set")
 
 
 _NAMES = {"acf": "ACF", "gcl": "GCL", "markov": "Markov", "dms": "DMS", "vae": "VAE"}
