@@ -156,7 +156,8 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
 
     Args:
         name: the argument's name, for the message.
-        value: a real scalar (``int``, ``float``, NumPy integer / floating, or a 0-d real array);
+        value: a real scalar (``int``, ``float``, NumPy integer / floating, or a 0-d real NumPy
+            or JAX array);
             ``bool``, text, complex, NaN and Inf are refused.
         low, high: the interval's ends (``None``: unbounded); ``low_open`` / ``high_open`` make
             that end exclusive.
@@ -170,8 +171,9 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
     """
     interval = _interval(low, high, low_open, high_open)
     message = f"{name} must be {what}{' ' + interval if interval else ''}; got {_shown(value)}"
-    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iuf":
-        value = value.item()
+    kind = getattr(getattr(value, "dtype", None), "kind", None)
+    if getattr(value, "shape", None) == () and kind is not None and kind in "iuf" and not isinstance(value, np.generic):
+        value = value.item()  # a 0-d NumPy or JAX array
     if isinstance(value, str | bytes | bool | np.bool_ | complex | np.complexfloating):
         raise ValueError(message)
     if not is_real(value):

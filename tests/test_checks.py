@@ -111,6 +111,16 @@ def test_non_negative_and_positive():
         checks.positive("lr", np.float32(np.nan))
 
 
+def test_real_accepts_0d_arrays():
+    import jax.numpy as jnp
+
+    assert checks.real("x", jnp.float32(0.5)) == 0.5
+    assert checks.real("x", jnp.asarray(2)) == 2.0
+    assert checks.real("x", np.array(1.5)) == 1.5
+    with pytest.raises(ValueError, match="x must be a finite number; got "):
+        checks.real("x", jnp.asarray([1.0]))
+
+
 def test_real_intervals():
     assert checks.real("x", -2.5) == -2.5
     assert checks.real("f", 0.5, low=0, high=1, low_open=True, high_open=True) == 0.5
