@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib._io import (
     atomic_write_bytes,
     atomic_write_json,
@@ -194,8 +195,7 @@ def minibatches(data: Transitions, batch_size: int, key, *, drop_last: bool = Tr
 
     Training uses :func:`actlib.train.fit`, which samples batches inside a jitted scan instead.
     """
-    if not isinstance(batch_size, int | np.integer) or batch_size <= 0:
-        raise ValueError(f"batch_size must be a positive integer; got {batch_size!r}")
+    checks.positive_int("batch_size", batch_size)
     n = len(data)
     if batch_size > n and drop_last:
         raise ValueError(f"batch_size {batch_size} exceeds the {n} samples with drop_last=True")
@@ -270,8 +270,7 @@ def random_mlp_mixing(key, d_in: int, d_out: int, depth: int = 3) -> MLPMixing:
         depth: number of linear layers (>= 1).
     """
     for name, value in (("d_in", d_in), ("d_out", d_out), ("depth", depth)):
-        if not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{name} must be a positive integer; got {value!r}")
+        checks.positive_int(name, value)
     if d_out < d_in:
         raise ValueError(f"d_out ({d_out}) must be >= d_in ({d_in}) for the mixing to be injective")
     rng = np.random.default_rng(np.asarray(jax.random.key_data(_check_key(key))).ravel())

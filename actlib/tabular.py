@@ -32,6 +32,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import linprog
 
+from actlib import checks
+
 __all__ = [
     "ACTION_NAMES",
     "GridWorld",
@@ -428,12 +430,10 @@ class QLearningResult(NamedTuple):
 
 
 def _check_learning_args(episodes: int, max_steps: int, alpha: float, alpha_power: float) -> None:
-    if episodes < 1 or max_steps < 1:
-        raise ValueError(f"need episodes >= 1 and max_steps >= 1; got {episodes}, {max_steps}")
-    if not 0.0 < alpha <= 1.0:
-        raise ValueError(f"alpha must be in (0, 1]; got {alpha}")
-    if alpha_power < 0.0:
-        raise ValueError(f"alpha_power must be >= 0; got {alpha_power}")
+    checks.positive_int("episodes", episodes)
+    checks.positive_int("max_steps", max_steps)
+    checks.real("alpha", alpha, low=0.0, high=1.0, low_open=True)
+    checks.non_negative("alpha_power", alpha_power)
 
 
 def _step_size(alpha: float, alpha_power: float, visits: int) -> float:

@@ -42,6 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from actlib import checks
+
 __all__ = [
     "VARIANTS",
     "WorldModelConfig",
@@ -79,30 +81,21 @@ _LOG_2PI = math.log(2.0 * math.pi)
 # --------------------------------------------------------------------------------------------
 
 
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-    return int(value)
-
-
 def _check_latents(name: str, z) -> np.ndarray:
-    z = np.asarray(z)
-    if z.ndim != 2 or z.shape[0] == 0 or z.shape[1] == 0:
-        raise ValueError(f"{name} must be a non-empty float array [N, K]; got shape {z.shape}")
-    if z.dtype.kind not in "fiu":
-        raise ValueError(f"{name} must be numeric; got dtype {z.dtype}")
-    z = z.astype(np.float32)
-    if not np.all(np.isfinite(z)):
-        raise ValueError(f"{name} contains NaN or Inf values")
-    return z
+    a = np.asarray(z)
+    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
+        raise ValueError(f"{name} must be a non-empty float array [N, K]; got shape {a.shape}")
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must be numeric; got dtype {a.dtype}")
+    a = a.astype(np.float32)
+    checks.check_finite(name, a)
+    return a
 
 
 def _check_actions(a, n: int, n_actions: int) -> np.ndarray:
-    a = np.asarray(a)
-    if a.shape != (n,) or a.dtype.kind not in "iu":
-        raise ValueError(f"actions must be an integer array [N] = [{n}]; got dtype {a.dtype} shape {a.shape}")
-    if a.min() < 0 or a.max() >= n_actions:
-        raise ValueError(f"actions must lie in [0, {n_actions}); got values in [{a.min()}, {a.max()}]")
+    a = checks.actions(a, n_actions)
+    if a.shape != (n,):
+        raise ValueError(f"actions must be an integer array [N] = [{n}]; got shape {a.shape}")
     return a.astype(np.int32)
 
 
@@ -112,7 +105,7 @@ def _check_transitions(z, a, z_next, n_actions):
     z_next = _check_latents("z_next", z_next)
     if z.shape != z_next.shape:
         raise ValueError(f"z and z_next must have the same shape; got {z.shape} and {z_next.shape}")
-    n_actions = _positive_int("n_actions", n_actions)
+    n_actions = checks.positive_int("n_actions", n_actions)
     return z, _check_actions(a, len(z), n_actions), z_next, n_actions
 
 
@@ -185,20 +178,18 @@ class WorldModelConfig:
     nll_beta: float = 1.0
 
     def __post_init__(self):
-        _positive_int("hidden", self.hidden)
+        checks.positive_int("hidden", self.hidden)
         if self.factored_hidden is not None:
-            _positive_int("factored_hidden", self.factored_hidden)
-        _positive_int("steps", self.steps)
-        _positive_int("batch_size", self.batch_size)
-        _positive_int("reward_steps", self.reward_steps)
+            checks.positive_int("factored_hidden", self.factored_hidden)
+        checks.positive_int("steps", self.steps)
+        checks.positive_int("batch_size", self.batch_size)
+        checks.positive_int("reward_steps", self.reward_steps)
         if not (math.isfinite(self.nll_beta) and 0 <= self.nll_beta <= 1):
             raise ValueError(f"nll_beta must lie in [0, 1]; got {self.nll_beta!r}")
         if not self.min_log_std < self.max_log_std:
             raise ValueError(f"min_log_std ({self.min_log_std}) must be below max_log_std ({self.max_log_std})")
         for name in ("learning_rate", "reward_pos_weight"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number; got {value!r}")
+            checks.positive(name, getattr(self, name))
 
     @property
     def head_hidden(self) -> int:
@@ -221,7 +212,7 @@ def init_transition(key, variant: str, n_latent: int, n_actions: int,
     The last layer starts at zero, so a fresh model predicts "no change" with unit std.
     """
     _check_variant(variant)
-    k, n_a = _positive_int("n_latent", n_latent), _positive_int("n_actions", n_actions)
+    k, n_a = checks.positive_int("n_latent", n_latent), checks.positive_int("n_actions", n_actions)
     k1, k2, k3 = jax.random.split(key, 3)
     if variant == "vanilla":
         h = config.hidden
@@ -575,12 +566,11 @@ def learn_structure(z, a, z_next, *, n_actions: int, steps: int = 2_000, batch_s
     from actlib.train import fit
 
     z, a, z_next, n_actions = _check_transitions(z, a, z_next, n_actions)
-    steps = _positive_int("steps", steps)
-    batch_size = _positive_int("batch_size", batch_size)
+    steps = checks.positive_int("steps", steps)
+    batch_size = checks.positive_int("batch_size", batch_size)
     if batch_size > len(z):
         raise ValueError(f"batch_size ({batch_size}) is larger than the dataset (N = {len(z)})")
-    if not (math.isfinite(sparsity) and sparsity >= 0):
-        raise ValueError(f"sparsity must be a finite number >= 0; got {sparsity!r}")
+    checks.non_negative("sparsity", sparsity)
     warmup = steps // 2 if warmup is None else int(warmup)
     if not 0 <= warmup < steps:
         raise ValueError(f"warmup must lie in [0, steps) = [0, {steps}); got {warmup}")
@@ -690,7 +680,7 @@ def nmse_over_horizon(model, z_traj, actions, horizon: int, *, valid=None) -> np
         raise ValueError(f"z_traj must be [E, T + 1, K] and actions [E, T]; got {z_traj.shape} and "
                          f"{actions.shape}")
     e, t = actions.shape
-    horizon = _positive_int("horizon", horizon)
+    horizon = checks.positive_int("horizon", horizon)
     if horizon > t:
         raise ValueError(f"horizon ({horizon}) exceeds the trajectory length T = {t}")
     if isinstance(model, WorldModel):
@@ -757,8 +747,8 @@ def rollout_returns(step_fn: StepFn, z0, actions, *, discount: float = 0.99):
 
 
 def _check_planner(n_actions, horizon, population):
-    return (_positive_int("n_actions", n_actions), _positive_int("horizon", horizon),
-            _positive_int("population", population))
+    return (checks.positive_int("n_actions", n_actions), checks.positive_int("horizon", horizon),
+            checks.positive_int("population", population))
 
 
 def random_shooting(step_fn: StepFn, z0, key, *, n_actions: int, horizon: int, population: int,
@@ -796,12 +786,11 @@ def cem(step_fn: StepFn, z0, key, *, n_actions: int, horizon: int, population: i
         iterations (not the mode of ``q``, which may never have been evaluated).
     """
     n_actions, horizon, population = _check_planner(n_actions, horizon, population)
-    n_elites = max(1, population // 10) if n_elites is None else _positive_int("n_elites", n_elites)
+    n_elites = max(1, population // 10) if n_elites is None else checks.positive_int("n_elites", n_elites)
     if n_elites > population:
         raise ValueError(f"n_elites ({n_elites}) exceeds population ({population})")
-    iterations = _positive_int("iterations", iterations)
-    if not 0 <= smoothing < 1:
-        raise ValueError(f"smoothing must lie in [0, 1); got {smoothing!r}")
+    iterations = checks.positive_int("iterations", iterations)
+    checks.real("smoothing", smoothing, low=0.0, high=1.0, high_open=True)
 
     def body(carry, key):
         logp, best_ret, best_seq = carry

@@ -13,6 +13,8 @@ from typing import Any
 import flax.linen as nn
 import jax.numpy as jnp
 
+from actlib import checks
+
 
 def _as_float_pixels(x):
     return x.astype(jnp.float32) / 255.0 if x.dtype == jnp.uint8 else x.astype(jnp.float32)
@@ -80,8 +82,7 @@ def make_encoder(obs_shape: Sequence[int], latent_dim: int, *, kind: str = "mlp"
     images of the book train several times faster than convolutions) and accepts
     ``input_mean``; ``kind="cnn"`` needs images.
     """
-    if latent_dim < 1:
-        raise ValueError(f"latent_dim must be >= 1; got {latent_dim}")
+    checks.positive_int("latent_dim", latent_dim)
     if kind not in ENCODER_KINDS:
         raise ValueError(f"unknown encoder kind {kind!r}; expected one of {ENCODER_KINDS}")
     if len(obs_shape) not in (1, 3):
