@@ -56,6 +56,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from actlib import checks
 from actlib.tabular import option_models
 
 __all__ = [
@@ -431,8 +432,7 @@ def abstract_mdp(
     """
     mdp = _check_mdp(mdp)
     ab = _check_abstraction(mdp, abstraction)
-    if discount not in DISCOUNTS:
-        raise ValueError(f"discount must be one of {DISCOUNTS}; got {discount!r}")
+    checks.one_of("discount", discount, DISCOUNTS)
     S, n_opt, _ = mdp.T.shape
     Z = ab.weights.shape[0]
     phi, w = ab.phi, ab.weights
@@ -491,8 +491,7 @@ def future_state_gaps(mdp: OptionMDP, abstraction: Abstraction, horizon: int = 2
     """
     mdp = _check_mdp(mdp)
     ab = _check_abstraction(mdp, abstraction)
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-        raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+    checks.positive_int("horizon", horizon)
     M = abstract_mdp(mdp, ab)
     S, n_opt, _ = mdp.T.shape
     N = M.G.shape[0]

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.theory.rotation import _as_float_array
 
 __all__ = [
@@ -49,8 +50,7 @@ class BargainingSolution(NamedTuple):
 
 def _feasible_points(points, n_grid: int) -> np.ndarray:
     if callable(points):
-        if isinstance(n_grid, bool) or not isinstance(n_grid, int | np.integer) or n_grid < 2:
-            raise ValueError(f"n_grid must be an integer >= 2, got {n_grid!r}")
+        checks.positive_int("n_grid", n_grid, minimum=2)
         t = np.linspace(0.0, 1.0, int(n_grid))
         points = np.asarray(points(t), dtype=np.float64)
         name = "front(t)"
@@ -139,8 +139,7 @@ def log_nash_objective(utilities, d, eps: float = 1e-6):
     Returns:
         JAX array ``[...]``, the sum over the last axis.
     """
-    if not (isinstance(eps, int | float | np.floating) and np.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps must be a finite number > 0, got {eps!r}")
+    checks.positive("eps", eps)
     s = jnp.asarray(utilities)
     d = jnp.asarray(d, dtype=s.dtype if jnp.issubdtype(s.dtype, jnp.floating) else None)
     if s.ndim == 0 or d.ndim > 1 or (d.ndim == 1 and d.shape[0] != s.shape[-1]):
@@ -169,10 +168,8 @@ def demo_front(n: int = 201, p: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(points [n, 2], d [2])``.
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 2:
-        raise ValueError(f"n must be an integer >= 2, got {n!r}")
-    if not (isinstance(p, int | float | np.floating) and np.isfinite(p) and p > 0):
-        raise ValueError(f"p must be a finite number > 0, got {p!r}")
+    checks.positive_int("n", n, minimum=2)
+    checks.positive("p", p)
     s1 = np.linspace(0.0, 1.0, int(n))
     s2 = np.clip(1.0 - s1**p, 0.0, None) ** (1.0 / p)
     return np.stack([s1, s2], axis=1), np.zeros(2)

@@ -33,6 +33,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from actlib import checks
+
 __all__ = [
     "MergeResult",
     "all_permutations",
@@ -196,8 +198,7 @@ def is_preserving_by_definition(C, G) -> bool:
 # ----------------------------------------------------------------------------- permutations
 def all_permutations(K: int) -> np.ndarray:
     """All ``K!`` permutations as int ``[K!, K]`` in lexicographic order (row 0 the identity)."""
-    if isinstance(K, bool) or not isinstance(K, int | np.integer) or not 1 <= K <= _MAX_K_PERMS:
-        raise ValueError(f"K must be an integer in [1, {_MAX_K_PERMS}], got {K!r}")
+    K = checks.integer("K", K, minimum=1, maximum=_MAX_K_PERMS)
     return np.array(list(_iter_permutations(range(int(K)))), dtype=np.int64)
 
 
@@ -409,8 +410,7 @@ def enumerate_preorders(K: int) -> np.ndarray:
     These are exactly the possible :func:`allowed_entries` of a family (29 for ``K = 3``, 355 for
     ``K = 4``); :func:`graph_from_preorder` realises each by one graph.
     """
-    if isinstance(K, bool) or not isinstance(K, int | np.integer) or not 1 <= K <= 4:
-        raise ValueError(f"K must be an integer in [1, 4], got {K!r}")
+    K = checks.integer("K", K, minimum=1, maximum=4)
     m = K * (K - 1)
     codes = np.arange(2**m, dtype=np.int64)
     R = np.zeros((2**m, K, K), dtype=bool)

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import expm
 
+from actlib import checks
 from actlib.theory.rotation import _as_float_array, _hoyer_np
 
 __all__ = [
@@ -100,8 +101,7 @@ def offdiag_penalty(M, penalty: str = "squared", *, tol: float = 1e-9, eps: floa
         float, ``>= 0``, zero when every off-diagonal entry is (numerically) zero.
     """
     M = _as_float_array(M, "M", square=True)
-    if penalty not in PENALTIES:
-        raise ValueError(f"penalty must be one of {PENALTIES}, got {penalty!r}")
+    checks.one_of("penalty", penalty, PENALTIES)
     K = M.shape[0]
     mask = _offdiag_mask(K)
     off = M[mask]
@@ -170,10 +170,8 @@ def _offdiag_sq_jnp(M):
 
 
 def _check_steps_lr(steps, lr):
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}")
-    if not (isinstance(lr, int | float | np.floating) and np.isfinite(lr) and lr > 0):
-        raise ValueError(f"lr must be a finite number > 0, got {lr!r}")
+    checks.positive_int("steps", steps)
+    checks.positive("lr", lr)
 
 
 # ----------------------------------------------------------------------------- (b) descent
@@ -343,8 +341,7 @@ def eigenbasis_drift(
         eigenvalues.
     """
     M = _as_float_array(M, "M", square=True)
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"sigma must be a finite number > 0, got {sigma!r}")
+    checks.positive("sigma", sigma)
     _check_steps_lr(steps, lr)
     K = M.shape[0]
     if n_samples is None:
@@ -402,8 +399,7 @@ def action_pitfall(delta, target: int = 0) -> np.ndarray:
     norm = np.linalg.norm(d)
     if norm == 0:
         raise ValueError("delta must be non-zero (Lemma 4.2.6 needs a score difference)")
-    if isinstance(target, bool) or not isinstance(target, int | np.integer) or not 0 <= target < K:
-        raise ValueError(f"target must be an integer in [0, {K}), got {target!r}")
+    target = checks.index("target", target, K)
     rows = [d / norm]
     for e in np.eye(K):
         if len(rows) == K:

@@ -47,6 +47,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from actlib import checks
+
 __all__ = [
     "DEFAULT_H",
     "TEMPORAL_OBJECTIVES",
@@ -111,8 +113,7 @@ def pareto_mask(objectives, *, atol: float = 0.0) -> np.ndarray:
         ``bool [n]``, True for the Pareto-optimal (non-dominated) rows.
     """
     F = _as_float_array(objectives, "objectives", ndim=2)
-    if not np.isfinite(atol) or atol < 0:
-        raise ValueError(f"atol must be a finite number >= 0, got {atol}")
+    checks.non_negative("atol", atol)
     if F.shape[0] == 0:
         return np.zeros(0, dtype=bool)
     U, inverse = np.unique(F, axis=0, return_inverse=True)
@@ -215,12 +216,9 @@ def rotation_sparsity(
     Returns:
         :class:`RotationObjectives` ``(temporal, action)``, float64 arrays of ``theta``'s shape.
     """
-    if temporal not in TEMPORAL_OBJECTIVES:
-        raise ValueError(f"temporal must be one of {TEMPORAL_OBJECTIVES}, got {temporal!r}")
-    if action not in _ACTION_OBJECTIVES:
-        raise ValueError(f"action must be one of {_ACTION_OBJECTIVES}, got {action!r}")
-    if not np.isfinite(tol) or tol < 0:
-        raise ValueError(f"tol must be a finite number >= 0, got {tol}")
+    checks.one_of("temporal", temporal, TEMPORAL_OBJECTIVES)
+    checks.one_of("action", action, _ACTION_OBJECTIVES)
+    checks.non_negative("tol", tol)
     Ht = rotated_cross_hessian(H, theta)
     H = np.asarray(H, dtype=np.float64)
     off = np.stack([Ht[..., 0, 1], Ht[..., 1, 0]], axis=-1)

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from actlib import checks
 from actlib.theory.rotation import pareto_mask
 
 __all__ = [
@@ -193,19 +194,14 @@ def row_local_fix(C, G, j: int | None = None) -> np.ndarray:
         if rows.size == 0:
             return C
         j = int(rows[0])
-    if isinstance(j, bool) or not isinstance(j, int | np.integer) or not 0 <= j < K:
-        raise ValueError(f"j must be None or an integer row index in [0, {K}), got {j!r}")
+    j = checks.index("j", j, K, note="or None: the first non-preserving row")
     C[j, cls.non_preserving[j]] = 0.0
     return C
 
 
 # ----------------------------------------------------------------------------- enumeration
 def _check_K(K, limit: int) -> int:
-    if isinstance(K, bool) or not isinstance(K, int | np.integer) or not 1 <= K <= limit:
-        raise ValueError(
-            f"K must be an integer in [1, {limit}] for exhaustive enumeration, got {K!r}"
-        )
-    return int(K)
+    return checks.integer("K", K, minimum=1, maximum=limit, note="for exhaustive enumeration")
 
 
 def enumerate_patterns(K: int) -> np.ndarray:

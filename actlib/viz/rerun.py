@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from actlib import checks
 from actlib._io import atomic_write_bytes, cache_root
 
 __all__ = [
@@ -123,8 +124,7 @@ def _episode_rows(data, episode: int) -> np.ndarray:
 
     if not isinstance(data, CubeData):
         raise TypeError(f"expected an actlib.envs.cube.CubeData; got {type(data).__name__}")
-    if isinstance(episode, bool) or not isinstance(episode, int | np.integer):
-        raise TypeError(f"episode must be an integer; got {episode!r}")
+    checks.integer("episode", episode, wrong_type=TypeError)
     rows = np.flatnonzero(data.episode == int(episode))
     if rows.size == 0:
         raise ValueError(f"episode {episode} is not in the data (episodes {int(data.episode.min())}.."
@@ -266,8 +266,7 @@ def log_cube_episode(path: str | os.PathLike, data, episode: int, latents=None, 
         raise ValueError(f"a Rerun recording path must end in .rrd; got {str(path)!r}")
     rows = _episode_rows(data, episode)
     if max_steps is not None:
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer) or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive integer; got {max_steps!r}")
+        checks.positive_int("max_steps", max_steps)
         rows = rows[:max_steps]
     lat = _check_latents(latents, latent_blocks, len(_episode_rows(data, episode)), len(data))
     if lat and lat["z"].shape[0] != len(data):
@@ -334,8 +333,7 @@ def iframe_html(rrd_url: str, *, viewer_url: str = "../_static/rerun/index.html"
     for name, value in (("rrd_url", rrd_url), ("viewer_url", viewer_url)):
         if not isinstance(value, str) or not value or any(c in value for c in "<>\"\n"):
             raise ValueError(f"{name} must be a non-empty URL string without <, >, quotes or newlines; got {value!r}")
-    if isinstance(height, bool) or not isinstance(height, int) or height < 100:
-        raise ValueError(f"height must be an integer >= 100 (pixels); got {height!r}")
+    checks.integer("height", height, minimum=100, note="pixels")
     if element_id is None:
         import hashlib
 
@@ -556,8 +554,7 @@ def episode_animation_html(data, episode: int, *, frames: int = 40, max_steps: i
     rows = _episode_rows(data, episode)
     if max_steps is not None:
         rows = rows[:max_steps]
-    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
-        raise ValueError(f"frames must be an integer >= 2; got {frames!r}")
+    frames = checks.positive_int("frames", frames, minimum=2)
     steps = np.unique(np.linspace(0, len(rows) - 1, min(frames, len(rows))).round().astype(int))
     effector = data.state[rows, :3]
     cubes = data.state[rows, 3:].reshape(len(rows), data.n_cubes, 3)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from actlib import checks
+
 
 def traversal_frames(z: np.ndarray, obs: np.ndarray, latent: int, *, n_bins: int = 6,
                      mode: str = "mean", seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -29,12 +31,9 @@ def traversal_frames(z: np.ndarray, obs: np.ndarray, latent: int, *, n_bins: int
     z, obs = np.asarray(z), np.asarray(obs)
     if z.ndim != 2 or obs.ndim != 4 or len(z) != len(obs):
         raise ValueError(f"expected z [N, K] and obs [N, H, W, C] with the same N; got {z.shape} and {obs.shape}")
-    if not 0 <= latent < z.shape[1]:
-        raise ValueError(f"latent must be in [0, {z.shape[1]}); got {latent}")
-    if mode not in ("mean", "sample"):
-        raise ValueError(f"mode must be 'mean' or 'sample'; got {mode!r}")
-    if not 1 <= n_bins <= len(z):
-        raise ValueError(f"n_bins must be in [1, N={len(z)}]; got {n_bins}")
+    checks.index("latent", latent, z.shape[1])
+    checks.one_of("mode", mode, ("mean", "sample"))
+    checks.integer("n_bins", n_bins, minimum=1, maximum=len(z), note="N, the number of samples")
     values = z[:, latent]
     order = np.argsort(values, kind="stable")
     bins = np.array_split(order, n_bins)
@@ -85,14 +84,10 @@ def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: flo
     z, obs = np.asarray(z), np.asarray(obs)
     if z.ndim != 2 or obs.ndim != 4 or len(z) != len(obs):
         raise ValueError(f"expected z [N, K] and obs [N, H, W, C] with the same N; got {z.shape} and {obs.shape}")
-    if not 0 <= latent < z.shape[1]:
-        raise ValueError(f"latent must be in [0, {z.shape[1]}); got {latent}")
-    if not np.isfinite(value):
-        raise ValueError(f"value must be finite; got {value}")
-    if mode not in ("mean", "sample"):
-        raise ValueError(f"mode must be 'mean' or 'sample'; got {mode!r}")
-    if not 1 <= count <= len(z):
-        raise ValueError(f"count must be in [1, N={len(z)}]; got {count}")
+    checks.index("latent", latent, z.shape[1])
+    checks.real("value", value)
+    checks.one_of("mode", mode, ("mean", "sample"))
+    checks.integer("count", count, minimum=1, maximum=len(z), note="N, the number of samples")
     nearest = np.argsort(np.abs(z[:, latent] - value), kind="stable")[:count]
     scale = 255.0 if obs.dtype == np.uint8 else 1.0
     chosen = obs[np.random.default_rng(seed).permutation(nearest)].astype(np.float64) / scale
