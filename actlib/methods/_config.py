@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable
-from numbers import Integral, Real
+
+from actlib import checks
 
 
 def check_config_numbers(config, *, sizes: Iterable[str] = ()) -> None:
@@ -22,12 +23,12 @@ def check_config_numbers(config, *, sizes: Iterable[str] = ()) -> None:
     name = type(config).__name__
     for field in dataclasses.fields(config):
         value = getattr(config, field.name)
-        if isinstance(value, Real) and not isinstance(value, bool) and not math.isfinite(value):
+        if checks.is_real(value) and not math.isfinite(value):
             raise ValueError(f"{name}.{field.name} must be a finite number; got {value!r}")
     for size in sizes:
         value = getattr(config, size)
         # () = no hidden layer; a lone number (2.5 too) is one width, refused below unless a positive int
         widths = tuple(value) if isinstance(value, Iterable) else (value,)
-        if any(isinstance(w, bool) or not isinstance(w, Integral) or w < 1 for w in widths):
+        if any(not checks.is_int(w) or w < 1 for w in widths):
             raise ValueError(f"{name}.{size} must be a positive integer width or a sequence of them; "
                              f"got {value!r}")

@@ -347,12 +347,7 @@ def eigenbasis_drift(
     if n_samples is None:
         H = M / sigma**2
     else:
-        if (
-            isinstance(n_samples, bool)
-            or not isinstance(n_samples, int | np.integer)
-            or n_samples <= K
-        ):
-            raise ValueError(f"n_samples must be an integer > K = {K}, got {n_samples!r}")
+        checks.integer("n_samples", n_samples, minimum=K + 1, note="more samples than K")
         rng = np.random.default_rng(seed)
         s = rng.standard_normal((n_samples, K))
         s_next = s @ M.T + sigma * rng.standard_normal((n_samples, K))

@@ -252,13 +252,8 @@ def rotation_grid(n_grid: int = 720) -> np.ndarray:
     Returns:
         float64 ``[n_grid]``, increasing, last entry ``pi``.
     """
-    if (
-        isinstance(n_grid, bool)
-        or not isinstance(n_grid, int | np.integer)
-        or n_grid < 4
-        or n_grid % 4
-    ):
-        raise ValueError(f"n_grid must be a positive multiple of 4, got {n_grid!r}")
+    if checks.positive_int("n_grid", n_grid, minimum=4) % 4:
+        raise ValueError(f"n_grid must be a positive multiple of 4; got {n_grid!r}")
     k = np.arange(1, n_grid + 1)
     return np.pi * ((2 * k - n_grid) / n_grid)
 
