@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 from actlib import checks
 from actlib.training_state import TrainingState
 
-__all__ = ["fit", "FitResult", "TrainingDivergedError", "TrainingState", "default_optimizer"]
+__all__ = ["fit", "FitResult", "TrainingDivergedError", "TrainingState", "default_optimizer", "chunk_runner"]
 
 LossFn = Callable[[Any, Any, jax.Array], Any]
 """``loss_fn(params, batch, key) -> loss`` or ``-> (loss, aux)`` with ``aux`` a dict of scalars."""
@@ -180,6 +180,22 @@ def _chunk_runner(run, step, loop: str, seed_batching: str):
 LOOPS = ("scan", "python")
 #: Ways :func:`fit` runs several seeds.
 SEED_BATCHINGS = ("vmap", "sequential")
+
+
+
+def chunk_runner(loss_fn: LossFn, optimizer, data, *, batch_size: int, loop: str = "scan",
+                 seed_batching: str = "vmap"):
+    """The compiled training chunk :func:`fit` runs: ``(carry, keys, start, length) -> (carry,
+    (losses [seeds, length], aux))``, with ``carry = (params, opt_state)`` and ``keys`` carrying a
+    leading seed axis; step ``i`` draws its minibatch and noise from ``fold_in(key, i)``.
+
+    For callers that drive training themselves in segments (the random search of
+    :mod:`actlib.experiments.tuning` scores latents between them) and must train exactly as
+    :func:`fit` does. ``data`` is a dict of equally long device arrays.
+    """
+    n = len(next(iter(data.values())))
+    run, step = _make_chunk_runner(loss_fn, optimizer, data, n, checks.positive_int("batch_size", batch_size))
+    return _chunk_runner(run, step, loop, seed_batching)
 
 
 def fit(

@@ -388,18 +388,18 @@ class _Trainer:
         import jax
         import jax.numpy as jnp
 
-        from actlib.train import _chunk_runner, _make_chunk_runner, default_optimizer
+        from actlib.train import chunk_runner, default_optimizer
 
         optimizer = default_optimizer(learning_rate)
         device_data = jax.tree_util.tree_map(jnp.asarray, data)
-        run, step = _make_chunk_runner(method.loss, optimizer, device_data, len(data["obs"]), batch_size)
 
         # fit's init_one, run eagerly on one seed (compiling it took ~7 s a trial) with the seed axis added
         init_key, train_key = jax.random.split(jax.random.key(seed))
         params = method.init(init_key)
         self.carry = jax.tree_util.tree_map(lambda x: x[None], (params, optimizer.init(params)))
         self.keys = train_key[None]
-        self.run_chunk = _chunk_runner(run, step, execution["loop"], execution["seed_batching"])
+        self.run_chunk = chunk_runner(method.loss, optimizer, device_data, batch_size=batch_size,
+                                      loop=execution["loop"], seed_batching=execution["seed_batching"])
         self.method = method
         self.done = 0
         self.losses: list[np.ndarray] = []
