@@ -18,7 +18,14 @@ from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
 from actlib.experiments.factorization import DOMAINS, METHODS, make_cell
 from actlib.experiments.ladder_report import compare
 from actlib.experiments.thesis_numbers import TABLE_3_2
-from actlib.experiments.tuning import TRIALS, TUNING_SEED, finished_trials, summary, tuned_cell
+from actlib.experiments.tuning import (
+    TRIALS,
+    TUNING_SEED,
+    finished_trials,
+    study_name,
+    summary,
+    tuned_cell,
+)
 from actlib.results import lookup
 
 __all__ = ["tuned_diags", "search_rows", "verdicts", "pick_against_seeds"]
@@ -67,6 +74,7 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
                 "untuned quick: test diag": _fmt(untuned["quick"]) or "not stored",
                 "untuned full: test diag": _fmt(untuned["full"]) or "not stored",
                 "thesis diag": TABLE_3_2.get(method, {}).get(domain, {}).get("diag", (None,))[0],
+                "source": f"ours: data/tuning/{study_name(method, domain, TUNED_MODE)}.jsonl, stored runs",
             })
     return rows
 
