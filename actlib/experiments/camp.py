@@ -79,9 +79,8 @@ class CAMPCell(_CAMPRun):
         n_heldout: extra executions for the MI matrix.
         camp_steps, batch_size, learning_rate: CAMP training budget (AdamW).
         latent_dim, encoder, noise_std: CAMP settings (:class:`CAMPConfig`). The encoder is the
-            MLP on the flattened (centred) pixels, not the thesis's CNN: on this 2-core CPU one CNN
-            step took ~60x longer than one MLP step (measured 1.6 s vs 0.025 s per step of 128,
-            under load), which would leave no budget for planning.
+            MLP on the flattened (centred) pixels, not the thesis's CNN, whose steps are far
+            slower on a CPU and would leave no budget for planning.
         n_goals, goal_radius: goals (disks in free space, :func:`pinball_goals`).
         rounds: outer iterations of Algorithm 3 (one evaluation point each).
         imagination_decisions: imagined options DDQN executes per round.

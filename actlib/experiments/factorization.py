@@ -175,8 +175,7 @@ def make_cell(domain: str, method: str, *, mode: Mode | None = None, seeds: Sequ
 
     Quick mode: 20k training transitions, 3k training steps, one seed. Full mode: 100k transitions,
     20k steps, the thesis's five seeds; on the toy DBN domains (16-d observations, K = 4) full mode
-    uses 50k transitions and 5k steps (ACF on ``dbn_diagonal`` measured raw diag 0.396 after 3k
-    steps and 0.356 after 10k: more steps did not help there, see Chapter 4).
+    uses 50k transitions and 5k steps.
     """
     from actlib.config import seeds as mode_seeds
 

@@ -66,9 +66,8 @@ class NashCell(Run):
         variants: keys of :data:`VARIANTS` to train.
         adapter_steps, adapter_batch_size, adapter_learning_rate: phase 2 budget (AdamW).
         adapter_layers, adapter_hidden: the coupling adapter's size (:class:`actlib.nn.CouplingAdapter`).
-            The default 0 is the invertible linear (LU) adapter: on ``dbn_lower_triangular``
-            (quick mode) it reached corrected d̄ 0.756 for Nash A+T in 10 s of adapter training,
-            while two coupling layers of width 32 reached 0.479 in 55 s.
+            The default 0 is the invertible linear (LU) adapter, cheaper to train than coupling
+            layers.
         n_signal: training transitions at which the frozen signals are computed.
         generator: which generator of the toy DBN domains makes the data
             (:data:`actlib.envs.toy_dbn.GENERATORS`). The default ``"current"`` is the environment

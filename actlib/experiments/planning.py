@@ -141,11 +141,9 @@ def make_planning_config(*, mode: Mode | None = None, seeds: Sequence[int] | Non
     """The §3.4 budget of ``mode`` (default: the current mode), with ``overrides``.
 
     Quick: 10k transitions, 1k steps per model and for ENCO, one seed, horizon 10, population
-    256, CEM with 3 iterations, 20 episodes of 30 steps (measured 34-73 s for the expert
-    representation on 2 busy CPU cores). Full: 100k transitions, 10k model steps, 5k ENCO steps,
-    the thesis's five seeds, horizons 5, 10, 15, 20, population 500, CEM with 4 iterations, 20
-    episodes of 50 steps per seed; the planning dominates (estimated from the quick run at
-    ~25 min per seed on 2 CPU cores, so about 2 h per representation; not measured).
+    256, CEM with 3 iterations, 20 episodes of 30 steps. Full: 100k transitions, 10k model steps,
+    5k ENCO steps, the thesis's five seeds, horizons 5, 10, 15, 20, population 500, CEM with 4
+    iterations, 20 episodes of 50 steps per seed; the planning dominates the cost.
     """
     from actlib.config import seeds as mode_seeds
 
