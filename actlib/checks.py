@@ -371,7 +371,7 @@ def nonconstant(name: str, a: np.ndarray) -> None:
     Raises:
         ValueError: ``"every column of s must vary (...); columns [1] are constant"``.
     """
-    const = np.flatnonzero(a.std(0) == 0)
+    const = np.flatnonzero(np.ptp(a, axis=0) == 0)  # exact: a std can underflow to 0 (~1e-170)
     if const.size:
         raise ValueError(
             f"every column of {name} must vary (R² of a constant target is undefined); columns "

@@ -271,3 +271,18 @@ def test_mi_of_a_constant_column_is_zero():
     np.testing.assert_allclose(mi[1], 0.0, atol=1e-3)      # constant feature
     np.testing.assert_allclose(mi[:, 0], 0.0, atol=1e-3)   # constant latent
     assert mi[0, 1] > 1.0                                  # the informative pair is still found
+
+
+@pytest.mark.parametrize("regressor", ["linear", "mlp"])
+@pytest.mark.parametrize("scale", [1e200, 1e-170])
+@pytest.mark.parametrize("which", ["z", "s"])
+def test_r2_does_not_depend_on_the_scale_of_either_argument(regressor, scale, which):
+    """Squares of 1e200 overflow and of 1e-170 underflow: such columns are rescaled before they
+    are standardised, so R² is the unit-scale one (it used to be all zeros)."""
+    r_unit, _ = _unit_scores(regressor)
+    z, s = (_Z * scale, _S_UNIT) if which == "z" else (_Z, _S_UNIT * scale)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r_scaled = metrics.r2_matrix(z, s, regressor=regressor, steps=300)
+    np.testing.assert_allclose(r_scaled, r_unit, atol=1e-6)
+    assert r_scaled[0, 0] > 0.9

@@ -266,15 +266,31 @@ def _linear_fit_predict(xa, ya, xb):
     return np.column_stack([xb, np.ones(len(xb))]) @ coef
 
 
+def _standardise(a: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    """Columns of ``a [N, D]`` centred and scaled by the mean and std of the rows ``tr``.
+
+    A column constant on those rows (e.g. a dead latent) carries no information and is only
+    centred. A column so large that its squares overflow (|a| ~ 1e200) or so small that they
+    underflow (~1e-170) is divided by its largest magnitude first, so R² does not depend on the
+    scale of either argument; other columns take the direct route, unchanged.
+    """
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        mu, sd = a[tr].mean(0), a[tr].std(0)
+        extreme = ~np.isfinite(mu) | ~np.isfinite(sd) | ((sd == 0) & (np.ptp(a[tr], axis=0) > 0))
+    out = (a - mu) / np.where(sd > 0, sd, 1.0) if not extreme.any() else np.empty_like(a, dtype=np.float64)
+    if extreme.any():
+        plain = ~extreme
+        out[:, plain] = (a[:, plain] - mu[plain]) / np.where(sd[plain] > 0, sd[plain], 1.0)
+        b = a[:, extreme] / np.abs(a[tr][:, extreme]).max(0)
+        mb, sb = b[tr].mean(0), b[tr].std(0)
+        out[:, extreme] = (b - mb) / np.where(sb > 0, sb, 1.0)
+    return out
+
+
 def _pair_r2(x, y, in_blocks, out_blocks, pair_ids, opts: RegressorSettings) -> np.ndarray:
     """R² of predicting ``y[:, out_blocks[p]]`` from ``x[:, in_blocks[p]]`` for every pair p."""
     tr, te = _split(x.shape[0], opts.test_fraction, opts.seed)
-    mu_x, sd_x = x[tr].mean(0), x[tr].std(0)
-    mu_y, sd_y = y[tr].mean(0), y[tr].std(0)
-    # a column constant on the train split (e.g. a dead latent) carries no information
-    sd_x = np.where(sd_x > 0, sd_x, 1.0)
-    sd_y = np.where(sd_y > 0, sd_y, 1.0)
-    xs, ys = (x - mu_x) / sd_x, (y - mu_y) / sd_y
+    xs, ys = _standardise(x, tr), _standardise(y, tr)
     x_tr, x_te, y_tr, y_te = xs[tr], xs[te], ys[tr], ys[te]
 
     if opts.regressor == "mlp":
