@@ -286,3 +286,18 @@ def test_r2_does_not_depend_on_the_scale_of_either_argument(regressor, scale, wh
         r_scaled = metrics.r2_matrix(z, s, regressor=regressor, steps=300)
     np.testing.assert_allclose(r_scaled, r_unit, atol=1e-6)
     assert r_scaled[0, 0] > 0.9
+
+
+def test_scores_of_huge_importance_matrices_do_not_overflow():
+    """Entries near the float64 maximum: compactness is scale-invariant and the scores scale
+    with the matrix (they used to overflow to inf or nan)."""
+    unit = np.array([[0.9, 0.2, 0.1], [0.1, 0.8, 0.3], [0.2, 0.1, 0.7]])
+    huge = unit * 1.5e308
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert metrics.compactness(huge) == pytest.approx(metrics.compactness(unit), rel=1e-12)
+        assert metrics.modularity(huge) == pytest.approx(metrics.modularity(unit), rel=1e-12)
+        scores, reference = metrics.factorization_scores(huge), metrics.factorization_scores(unit)
+    for key in ("diag", "off_mean", "off_max"):
+        assert scores[key] == pytest.approx(reference[key] * 1.5e308, rel=1e-12)
+    assert scores["off_ch3"] == pytest.approx(reference["off_ch3"], rel=1e-12)

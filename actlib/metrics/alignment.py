@@ -82,6 +82,9 @@ def factorization_scores(R, *, align: bool = True) -> dict[str, float]:
     elif r.shape[0] < r.shape[1]:
         r = np.vstack([r, np.zeros((r.shape[1] - r.shape[0], r.shape[1]))])
     k = r.shape[1]
+    with np.errstate(over="ignore"):
+        scale = r.max() if r.size and not np.isfinite(r.sum()) else 1.0
+    r = r / scale if scale != 1.0 else r  # entries near 1e308: score the rescaled matrix, then undo
     d = np.diag(r[:k])
     rowsum = r[:k].sum(1)
     share = np.divide(d, rowsum, out=np.ones_like(d), where=rowsum > 0)
@@ -89,10 +92,10 @@ def factorization_scores(R, *, align: bool = True) -> dict[str, float]:
     off[np.arange(k), np.arange(k)] = False
     offv = r[off]
     return {
-        "diag": float(d.mean()),
+        "diag": float(d.mean() * scale),
         "off_ch3": float(np.mean(1.0 - share)),
-        "off_mean": float(offv.mean()) if offv.size else 0.0,
-        "off_max": float(offv.max()) if offv.size else 0.0,
+        "off_mean": float(offv.mean() * scale) if offv.size else 0.0,
+        "off_max": float(offv.max() * scale) if offv.size else 0.0,
     }
 
 

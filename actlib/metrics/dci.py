@@ -76,7 +76,11 @@ def compactness(importance) -> float:
         compactness in [0, 1].
     """
     m = checks.matrix("importance", importance, nonneg=True)
-    total = m.sum()
+    with np.errstate(over="ignore"):
+        total = m.sum()
+    if not np.isfinite(total):  # entries near 1e308: C is scale-invariant, so rescale first
+        m = m / m.max()
+        total = m.sum()
     if total == 0:
         return 0.0
     colsum = m.sum(0)
