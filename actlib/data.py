@@ -86,6 +86,10 @@ class Transitions:
     def __post_init__(self):
         # Skip validation for the placeholder leaves JAX builds while tracing or unflattening.
         leaves = [getattr(self, f) for f in _REQUIRED]
+        sequences = [f for f in _REQUIRED + _OPTIONAL if isinstance(getattr(self, f), list | tuple)]
+        if sequences:  # never a JAX placeholder: a caller's data that would skip every check below
+            raise TypeError(f"Transitions fields must be arrays (np.asarray them first); "
+                            f"{', '.join(sequences)} given as Python sequences")
         if not all(hasattr(leaf, "shape") and hasattr(leaf, "dtype") for leaf in leaves):
             return
         if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):

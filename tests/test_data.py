@@ -53,6 +53,15 @@ def test_transitions_rejects_bad_fields(change, message):
         Transitions(**fields)
 
 
+@pytest.mark.parametrize("field", ["obs", "action", "done"])
+def test_transitions_refuses_python_sequences_that_would_skip_validation(field):
+    fields = _transitions().fields
+    fields["done"] = np.zeros(50, bool)
+    fields[field] = fields[field].tolist()  # a list with NaN or the wrong length used to pass unchecked
+    with pytest.raises(TypeError, match=f"{field} given as Python sequences"):
+        Transitions(**fields)
+
+
 def test_empty_and_unknown_fields_rejected():
     fields = {k: v[:0] for k, v in _transitions().fields.items()}
     with pytest.raises(ValueError, match="empty"):
