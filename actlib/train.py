@@ -89,7 +89,9 @@ def _seed_tuple(seed, seeds) -> tuple[tuple[int, ...], bool]:
         return (seed,), False
     if seed != 0:
         raise ValueError("pass either seed=... or seeds=[...], not both")
-    chosen = tuple(int(s) for s in seeds)
+    if isinstance(seeds, str | bytes) or not hasattr(seeds, "__iter__"):
+        raise TypeError(f"seeds must be a sequence of integers; got {seeds!r}")
+    chosen = tuple(checks.integer(f"seeds[{i}]", s, wrong_type=TypeError) for i, s in enumerate(seeds))
     if not chosen:
         raise ValueError("seeds must contain at least one seed")
     if len(set(chosen)) != len(chosen):

@@ -104,6 +104,17 @@ def test_unknown_seed_batching_is_refused():
         fit(_loss, _init, _DATA, steps=2, batch_size=8, seed_batching="pmap", progress=False)
 
 
+@pytest.mark.parametrize("seeds, message", [
+    ([1.7, 2.2], r"seeds\[0\] must be an integer"),   # used to be truncated to (1, 2)
+    ("12", "sequence of integers"),                  # used to become (1, 2)
+    ([0, True], r"seeds\[1\]"),
+    (3, "sequence of integers"),
+])
+def test_seeds_that_are_not_integers_are_refused(seeds, message):
+    with pytest.raises(TypeError, match=message):
+        fit(_loss, _init, _DATA, steps=2, batch_size=8, seeds=seeds, progress=False)
+
+
 def test_fit_accepts_transitions_and_scalar_losses():
     n = 64
     data = Transitions(obs=_X[:n], action=np.zeros(n, np.int32), next_obs=_X[:n],
