@@ -277,12 +277,12 @@ def test_training_execution_follows_the_backend(monkeypatch):
     pixels, features = (18, 18, 1), (8,)
     on_cpu = jax.default_backend() == "cpu"
     for name in ("acf", "gcl", "markov", "dms", "vae"):
-        method = factorization.METHODS[name](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
+        method = factorization.METHODS[name](factorization.n_factors("grid2d"), 5, pixels)
         expected = {"loop": "python" if name in ("dms", "vae") and on_cpu else "scan",
                     "seed_batching": "sequential" if on_cpu else "vmap"}
         assert factorization.training_execution(method, pixels) == expected, name
-    vector_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["dbn_diagonal"], 5, features)
+    vector_vae = factorization.METHODS["vae"](factorization.n_factors("dbn_diagonal"), 5, features)
     assert factorization.training_execution(vector_vae, features)["loop"] == "scan"
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
-    pixel_vae = factorization.METHODS["vae"](factorization._ALL_DOMAINS["grid2d"], 5, pixels)
+    pixel_vae = factorization.METHODS["vae"](factorization.n_factors("grid2d"), 5, pixels)
     assert factorization.training_execution(pixel_vae, pixels) == {"loop": "scan", "seed_batching": "vmap"}

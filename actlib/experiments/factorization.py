@@ -118,7 +118,10 @@ class FactorizationCell(Run):
     tuned: str = ""
 
     def __post_init__(self):
-        n_factors(self.domain)  # KeyError naming the known environments
+        try:
+            n_factors(self.domain)
+        except KeyError as unknown:
+            raise KeyError(f"unknown domain {self.domain!r}: {unknown.args[0]}") from None
         if self.method not in METHODS:
             raise KeyError(f"unknown method {self.method!r}; known: {sorted(METHODS)}")
         if not self.seeds:
