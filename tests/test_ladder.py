@@ -108,7 +108,9 @@ def test_mixed_inputs_are_an_invertible_mixing_of_the_standardised_factors():
     train, evaluation = ladder.mixed_inputs(data, data.take(np.arange(100)), seed=0)
     k = data.state.shape[1]
     assert train.obs.shape == (500, ladder.MIXING_WIDTH_PER_FACTOR * k) and train.obs.dtype == np.float32
-    np.testing.assert_array_equal(evaluation.obs, train.obs[:100])
+    # the same states give the same inputs, up to float32 rounding (BLAS may block a 100-row and a
+    # 500-row product differently on some CPUs)
+    np.testing.assert_allclose(evaluation.obs, train.obs[:100], rtol=1e-5, atol=1e-6)
     from actlib.data import random_mlp_mixing
 
     mixing = random_mlp_mixing(0, k, ladder.MIXING_WIDTH_PER_FACTOR * k, depth=ladder.MIXING_DEPTH)
