@@ -681,10 +681,12 @@ def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "q
     """
     from optuna.trial import TrialState
 
-    if finished_trials(method, domain, mode=mode, directory=directory) < TRIALS:
+    if not journal_path(method, domain, mode, directory).is_file():
         return None
-    study = _study(method, domain, mode, directory)
+    study = _study(method, domain, mode, directory)  # read once
     done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+    if len(done) < TRIALS:
+        return None
     first = sorted(done, key=lambda t: t.number)[:TRIALS]
     complete = [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
     if not complete:
