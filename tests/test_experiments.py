@@ -175,7 +175,7 @@ def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3()
     assert set(thesis_numbers.TABLE_3_3) == {"full", *factorization.ACF_ABLATIONS}
     with pytest.raises(KeyError, match="unknown ablation"):
         factorization.make_cell("doorkey", "acf", ablation="no_everything")
-    names = [c.name for c in chapter3.runs("full", ["doorkey"], ["acf"])]
+    names = [c.name for c in chapter3.runs("full", ["doorkey"], ["acf"]) if not c.tuned]  # tuned runs: test_protocol
     assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]
 
 
