@@ -6,21 +6,28 @@
 #   - saved widget state but no rendered widget,
 #   - an unresolved reference (Sphinx's "problematic" markers, a literal "??" link),
 #   - an uncaught JavaScript error (Chromium's console log),
-#   - a request for a file that is not in the build (a broken image, script or link target: 404).
-# A screenshot of each page is saved to SCREENSHOT_DIR (default build/screenshots).
+#   - a request for a file that is not in the build (a broken image, script or link target: 404),
+# and on what a reader at a 1280 px window trips on (tools/book/page_rules.py, from what
+# page_facts.js measures in the page once MathJax has typeset it):
+#   - a table, display equation, code block or image wider than the text column and not inside a
+#     box that scrolls sideways,
+#   - an exercise solution visible without a click,
+#   - an empty image (did not load, or every pixel one colour).
+# A 1280 px wide screenshot of each page is saved to SCREENSHOT_DIR (default build/screenshots).
 #
 #   bash tools/book/check_browser.sh [BUILD_DIR] [PAGE.html ...]
 #
 # BUILD_DIR defaults to _build/html. Without pages, every page of the book (book/, chapters/ and
-# the landing page) is checked. The site is served by `python -m http.server` on 127.0.0.1 (require.js and
-# MathJax fetch their parts with XHR/script tags, which file:// may block). Set SCREENSHOT_DIR to
-# also save a PNG of each checked page. Skips (exit 0) with a message if Chromium is missing;
+# the landing page) is checked. The site is served on 127.0.0.1 by tools/book/check_server.py, which
+# adds page_facts.js to each page it serves (require.js and MathJax fetch their parts with
+# XHR/script tags, which file:// may block). Skips (exit 0) with a message if Chromium is missing;
 # install it with `apt-get install -y chromium` (Debian/Ubuntu).
 set -euo pipefail
 
 BUILD="${1:-_build/html}"
 shift || true
 PY="${PYTHON:-python3}"
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 
 CHROME=""
 for c in chromium chromium-browser google-chrome google-chrome-stable; do
@@ -46,7 +53,7 @@ SCREENSHOT_DIR="${SCREENSHOT_DIR:-build/screenshots}"
 
 PORT="$("$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1]); s.close()')"
 TMP="$(mktemp -d)"
-"$PY" -m http.server "$PORT" --bind 127.0.0.1 --directory "$BUILD" >"$TMP/http.log" 2>&1 &
+"$PY" "$HERE/check_server.py" "$BUILD" "$PORT" >"$TMP/http.log" 2>&1 &
 SERVER_PID=$!
 cleanup() { kill "$SERVER_PID" 2>/dev/null || true; rm -rf "$TMP"; }
 trap cleanup EXIT
@@ -89,10 +96,14 @@ for page in "${PAGES[@]}"; do
   if [[ $n_traceback -gt 0 ]]; then ok=0; msg="$msg ($n_traceback traceback/error output(s))"; fi
   if [[ $n_unresolved -gt 0 ]]; then ok=0; msg="$msg ($n_unresolved unresolved reference(s))"; fi
   if [[ -n "$js_errors" ]]; then ok=0; msg="$msg (JavaScript errors: $(echo "$js_errors" | head -3 | tr '\n' ' '))"; fi
+  if ! reader="$("$PY" "$HERE/page_rules.py" "$TMP/dom.html")"; then
+    ok=0; msg="$msg ($(echo "$reader" | head -5 | tr '\n' ';'))"
+  fi
   if [[ $ok -eq 1 ]]; then echo "check_browser: ok   $msg"; else echo "check_browser: FAIL $msg"; fail=1; fi
   mkdir -p "$SCREENSHOT_DIR"
   shot="$(cd "$SCREENSHOT_DIR" && pwd)/$(echo "$page" | tr '/' '_' | sed 's/\.html$//').png"
   (cd "$TMP" && chrome --screenshot="$shot" "$url" >/dev/null) || true
+  echo "check_browser:      screenshot $shot"
 done
 
 # Any request that reached our server for a missing file (a broken local path) is a failure too.
