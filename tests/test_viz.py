@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -184,19 +186,68 @@ def test_nearest_observations_pick_the_closest_latent_values():
             nearest_observations(z, obs, **bad)
 
 
-def test_traversal_slider_redraws_when_the_latent_or_value_moves():
+def test_nearest_observations_show_each_distinct_frame_once():
+    """A discrete domain repeats its frames; the closest four must still be four different images."""
+    from actlib.viz import nearest_observations
+
+    states = np.arange(6.0)
+    z = np.repeat(states, 5)[:, None]                             # each state seen 5 times
+    obs = np.repeat(states / 10, 5)[:, None, None, None] * np.ones((1, 2, 2, 1))
+    picked = nearest_observations(z, obs, 0, 2.1, count=4)
+    assert sorted(np.round(picked[:, 0, 0, 0] * 10).astype(int).tolist()) == [1, 2, 3, 4]
+    with pytest.raises(ValueError, match="distinct observations"):
+        nearest_observations(z, obs, 0, 0.0, count=7)
+
+
+def _slider_images(page: str) -> list[tuple[str, str, str]]:
+    """(data-group, data-step, src) of every frame of a frame_slider page fragment."""
+    return re.findall(r'<img data-group="(\d+)" data-step="(\d+)" [^>]*src="(data:image/png;base64,[^"]+)"', page)
+
+
+def test_frame_slider_embeds_every_frame_for_its_script():
+    import base64
+
+    import matplotlib.pyplot as plt
+
+    from actlib.viz import figure_png, frame_slider
+
+    pngs = []
+    for k in range(4):
+        fig, ax = plt.subplots(figsize=(1, 1))
+        ax.plot([0, k])
+        pngs.append(figure_png(fig))
+    slider = frame_slider({"up": [("a", pngs[0]), ("b", pngs[1]), ("c", pngs[2])], "flat": [("d", pngs[3])]},
+                          selected=1)
+    page = slider._repr_html_()
+    images = _slider_images(page)
+    assert [(g, s) for g, s, _ in images] == [("0", "0"), ("0", "1"), ("0", "2"), ("1", "0")]
+    assert [base64.b64decode(src.split(",", 1)[1]) for *_, src in images] == pngs  # 4 distinct frames
+    assert re.search(r'<input type="range" min="0" max="2" step="1" value="1"', page)
+    assert "<select" in page and ">flat</option>" in page and "<output>b</output>" in page
+    shown = re.findall(r'<img [^>]*style="[^"]*"', page)
+    assert sum("display:none" not in tag for tag in shown) == 1   # without a script: the selected frame
+    script = page.split("<script>", 1)[1]
+    assert "img[data-step]" in script and "data-group" in script and "dataset.step" in script
+    assert "<select" not in frame_slider({"only": [("a", pngs[0])]}).html
+    with pytest.raises(ValueError, match="PNG"):
+        frame_slider({"x": [("a", b"not a png")]})
+    with pytest.raises(ValueError, match="one frame per group"):
+        frame_slider({"x": []})
+    with pytest.raises(ValueError, match="selected"):
+        frame_slider({"x": [("a", pngs[0])]}, selected=1)
+
+
+def test_traversal_slider_precomputes_distinct_frames_per_latent():
     from actlib.viz import traversal_slider
 
     rng = np.random.default_rng(0)
-    z = rng.normal(size=(200, 2))
+    z = np.c_[rng.normal(size=200), np.sign(rng.normal(size=200))]   # latent 1 takes two values only
     obs = (rng.uniform(size=(200, 4, 4, 3)) * 255).astype(np.uint8)
-    box = traversal_slider(z, obs, latents=[1, 0], labels=["b", "a"], count=2)
-    choose, slider, image = box.children
-    assert choose.value == 1 and slider.min < slider.value < slider.max
-    first = image.value
-    slider.value = slider.max
-    assert image.value != first and image.value[:8] == b"\x89PNG\r\n\x1a\n"
-    choose.value = 0
-    assert slider.min == pytest.approx(np.quantile(z[:, 0], 0.02))
+    page = traversal_slider(z, obs, latents=[0, 1], labels=["smooth", "saturated"], count=2, steps=5).html
+    images = _slider_images(page)
+    assert [s for g, s, _ in images if g == "0"] == ["0", "1", "2", "3", "4"]
+    assert [s for g, s, _ in images if g == "1"] == ["0", "1"]       # repeated quantiles collapse
+    assert len({src for *_, src in images}) == len(images)
+    assert ">smooth</option>" in page and "z = +1.00" in page
     with pytest.raises(ValueError, match="one label per latent"):
         traversal_slider(z, obs, latents=[0, 1], labels=["a"])

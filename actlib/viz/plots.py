@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actlib.viz.style import MIN_FONT_PT
+
 __all__ = ["plot_matrix", "results_table", "ResultsTable", "format_value"]
 
 
@@ -81,7 +83,7 @@ def plot_matrix(
                 text = format(v, fmt)
             else:
                 color, text = "black", "nan"
-            ax.text(j, i, text, ha="center", va="center", color=color, fontsize=8)
+            ax.text(j, i, text, ha="center", va="center", color=color, fontsize=MIN_FONT_PT)
     if title:
         ax.set_title(title)
     if xlabel:

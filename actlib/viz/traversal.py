@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from actlib import checks
+from actlib.viz.style import MIN_FONT_PT
 
 
 def traversal_frames(z: np.ndarray, obs: np.ndarray, latent: int, *, n_bins: int = 6,
@@ -48,8 +49,12 @@ def traversal_frames(z: np.ndarray, obs: np.ndarray, latent: int, *, n_bins: int
 
 
 def plot_traversals(z: np.ndarray, obs: np.ndarray, *, latents=None, n_bins: int = 6, mode: str = "mean",
-                    row_labels=None, seed: int = 0, scale: float = 1.0):
-    """A grid of traversals: one row per latent, one column per bin (Figs. 3.3-3.4)."""
+                    row_labels=None, seed: int = 0, scale: float = 1.0, stretch: bool = False):
+    """A grid of traversals: one row per latent, one column per bin (Figs. 3.3-3.4).
+
+    ``stretch`` maps each image's darkest pixel to black and its brightest to white: a mean
+    image over a bin that spreads along the other factors is otherwise a faint smear.
+    """
     import matplotlib.pyplot as plt
 
     latents = list(range(np.asarray(z).shape[1])) if latents is None else list(latents)
@@ -58,25 +63,32 @@ def plot_traversals(z: np.ndarray, obs: np.ndarray, *, latents=None, n_bins: int
     for row, latent in enumerate(latents):
         images, centres = traversal_frames(z, obs, latent, n_bins=n_bins, mode=mode, seed=seed)
         for col, (image, centre) in enumerate(zip(images, centres, strict=True)):
+            if stretch and np.ptp(image) > 0:
+                image = (image - image.min()) / np.ptp(image)
             ax = axes[row, col]
             ax.imshow(image.squeeze(-1) if image.shape[-1] == 1 else image, cmap="gray", vmin=0, vmax=1)
             ax.set_xticks([]), ax.set_yticks([])
-            ax.set_title(f"{centre:+.2f}", fontsize=7)
+            ax.set_title(f"{centre:+.2f}", fontsize=MIN_FONT_PT)
         label = row_labels[row] if row_labels is not None else f"$z^{{{latent + 1}}}$"
-        axes[row, 0].set_ylabel(label, fontsize=8)
+        axes[row, 0].set_ylabel(label, fontsize=MIN_FONT_PT)
     fig.tight_layout()
     return fig
 
 
 def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: float, *,
                          count: int = 4, mode: str = "sample", seed: int = 0) -> np.ndarray:
-    """Observations whose latent ``latent`` is closest to ``value`` (one point of a traversal).
+    """Distinct observations whose latent ``latent`` is closest to ``value`` (one traversal point).
+
+    A dataset of a discrete domain holds each state many times (Taxi's 5,000 evaluation frames
+    are a few hundred distinct images), and copies of one frame have the same latent, so the
+    ``count`` nearest samples would often be one image repeated: each distinct observation is
+    considered once (with the latent of its first occurrence).
 
     Args:
         z, obs: as :func:`traversal_frames`.
         value: the latent value to look at.
-        count: how many observations: the ``count`` nearest, shown one by one (``mode="sample"``,
-            in random order) or averaged into one image (``mode="mean"``).
+        count: how many distinct observations: the ``count`` nearest, shown one by one
+            (``mode="sample"``, in random order) or averaged into one image (``mode="mean"``).
 
     Returns:
         ``[count, H, W, C]`` (sample) or ``[1, H, W, C]`` (mean), float in [0, 1].
@@ -87,71 +99,61 @@ def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: flo
     checks.index("latent", latent, z.shape[1])
     checks.real("value", value)
     checks.one_of("mode", mode, ("mean", "sample"))
-    checks.integer("count", count, minimum=1, maximum=len(z), note="N, the number of samples")
-    nearest = np.argsort(np.abs(z[:, latent] - value), kind="stable")[:count]
+    _, first = np.unique(obs.reshape(len(obs), -1), axis=0, return_index=True)
+    distinct = np.sort(first)
+    checks.integer("count", count, minimum=1, maximum=len(distinct), note="the number of distinct observations")
+    nearest = distinct[np.argsort(np.abs(z[distinct, latent] - value), kind="stable")[:count]]
     scale = 255.0 if obs.dtype == np.uint8 else 1.0
     chosen = obs[np.random.default_rng(seed).permutation(nearest)].astype(np.float64) / scale
     return np.clip(chosen.mean(axis=0, keepdims=True) if mode == "mean" else chosen, 0.0, 1.0)
 
 
-def _row_png(images: np.ndarray, titles, *, scale: float) -> bytes:
-    import matplotlib.pyplot as plt
+def _row_png(images: np.ndarray, *, gap: int = 2) -> bytes:
+    """Images ``[n, H, W, C]`` in [0, 1] side by side on white, ``gap`` pixels apart, as PNG bytes."""
+    import io
 
-    from actlib.viz.widgets import figure_png
+    from PIL import Image
 
-    fig, axes = plt.subplots(1, len(images), figsize=(scale * 1.1 * len(images), scale * 1.25), squeeze=False)
-    for ax, image, title in zip(axes[0], images, titles, strict=True):
-        ax.imshow(image.squeeze(-1) if image.shape[-1] == 1 else image, cmap="gray", vmin=0, vmax=1)
-        ax.set_xticks([]), ax.set_yticks([])
-        ax.set_title(title, fontsize=7)
-    fig.tight_layout()
-    png = figure_png(fig)
-    plt.close(fig)
-    return png
+    n, h, w, c = images.shape
+    row = np.ones((h, n * w + (n - 1) * gap, c))
+    for k, image in enumerate(images):
+        row[:, k * (w + gap):k * (w + gap) + w] = image
+    pixels = np.round(255 * row).astype(np.uint8)
+    buffer = io.BytesIO()
+    Image.fromarray(pixels.squeeze(-1) if c == 1 else pixels).save(buffer, format="png")
+    return buffer.getvalue()
 
 
-def traversal_slider(z: np.ndarray, obs: np.ndarray, *, latents, labels, mode: str = "sample",
-                     count: int = 4, scale: float = 1.0):
-    """A live traversal: pick a latent, move a slider over its value, see the nearest observations.
+def traversal_slider(z: np.ndarray, obs: np.ndarray, *, latents, labels, count: int = 4, steps: int = 9,
+                     width: int = 480, seed: int = 0):
+    """A traversal that works without a kernel: pick a latent, move a slider over its values.
 
-    The callback is Python, so the slider responds in a running kernel only; on a static page the
-    widget shows its first state (pair it with :func:`plot_traversals` as the static figure).
+    For each latent the frames are precomputed at ``steps`` quantiles of its values (2% to 98%;
+    repeated quantiles, as where a saturated latent takes few values, give one step), each frame
+    the ``count`` distinct observations whose latent is closest (:func:`nearest_observations`).
 
     Args:
         latents: latent indices offered in the drop-down; labels: their names (same length).
-        mode, count: as :func:`nearest_observations`.
+        count: observations per frame; steps: slider positions per latent.
+        width: display width of a frame in CSS pixels (the pixels are scaled without smoothing).
+        seed: seed of the order in which a frame's observations are shown.
 
     Returns:
-        An ``ipywidgets.VBox`` (drop-down, slider, image); display it as a cell's last expression.
+        A :class:`actlib.viz.widgets.FrameSlider`; display it as a cell's last expression.
     """
-    import ipywidgets as widgets
+    from actlib.viz.widgets import frame_slider
 
     z = np.asarray(z)
     latents, labels = list(latents), [str(label) for label in labels]
     if not latents or len(latents) != len(labels):
         raise ValueError(f"need one label per latent and at least one latent; got {len(latents)} "
                          f"latents and {len(labels)} labels")
-    # No ``description``s: the static widget manager typesets them through MathJax 2's API, which
-    # throws on the book's MathJax 3 pages; the drop-down names the latent, the image title its value.
-    choose = widgets.Dropdown(options=list(zip(labels, latents, strict=True)), value=latents[0])
-    slider = widgets.FloatSlider(continuous_update=False, readout_format=".2f")
-    image = widgets.Image(format="png")
-
-    def redraw(*_):
-        images = nearest_observations(z, obs, choose.value, slider.value, count=count, mode=mode)
-        title = f"z = {slider.value:+.2f}"
-        image.value = _row_png(images, [title] * len(images), scale=scale)
-
-    def rescale(*_):
-        low, high = np.quantile(z[:, choose.value], [0.02, 0.98])
-        slider.unobserve(redraw, "value")
-        slider.min, slider.max = -1e9, 1e9  # widen first so min <= max holds at every assignment
-        slider.min, slider.max = float(low), float(high)
-        slider.step = float(high - low) / 50 or 0.01
-        slider.value = float(np.median(z[:, choose.value]))
-        slider.observe(redraw, "value")
-        redraw()
-
-    choose.observe(rescale, "value")
-    rescale()
-    return widgets.VBox([choose, slider, image])
+    checks.integer("steps", steps, minimum=1)
+    frames = {}
+    for latent, label in zip(latents, labels, strict=True):
+        checks.index("latent", latent, z.shape[1])
+        values = np.unique(np.quantile(z[:, latent], np.linspace(0.02, 0.98, steps)))
+        frames[label] = [(f"z = {value:+.2f}: the {count} closest distinct frames",
+                          _row_png(nearest_observations(z, obs, latent, float(value), count=count, seed=seed)))
+                         for value in values]
+    return frame_slider(frames, width=width, pixelated=True)
