@@ -99,13 +99,18 @@ def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: flo
     checks.index("latent", latent, z.shape[1])
     checks.real("value", value)
     checks.one_of("mode", mode, ("mean", "sample"))
-    _, first = np.unique(obs.reshape(len(obs), -1), axis=0, return_index=True)
-    distinct = np.sort(first)
+    distinct = _distinct(obs)
     checks.integer("count", count, minimum=1, maximum=len(distinct), note="the number of distinct observations")
     nearest = distinct[np.argsort(np.abs(z[distinct, latent] - value), kind="stable")[:count]]
     scale = 255.0 if obs.dtype == np.uint8 else 1.0
     chosen = obs[np.random.default_rng(seed).permutation(nearest)].astype(np.float64) / scale
     return np.clip(chosen.mean(axis=0, keepdims=True) if mode == "mean" else chosen, 0.0, 1.0)
+
+
+def _distinct(obs: np.ndarray) -> np.ndarray:
+    """Indices of the first occurrence of each distinct observation, in data order."""
+    _, first = np.unique(obs.reshape(len(obs), -1), axis=0, return_index=True)
+    return np.sort(first)
 
 
 def _row_png(images: np.ndarray, *, gap: int = 2) -> bytes:
@@ -143,17 +148,22 @@ def traversal_slider(z: np.ndarray, obs: np.ndarray, *, latents, labels, count: 
     """
     from actlib.viz.widgets import frame_slider
 
-    z = np.asarray(z)
+    z, obs = np.asarray(z), np.asarray(obs)
+    if z.ndim != 2 or obs.ndim != 4 or len(z) != len(obs):
+        raise ValueError(f"expected z [N, K] and obs [N, H, W, C] with the same N; got {z.shape} and {obs.shape}")
     latents, labels = list(latents), [str(label) for label in labels]
     if not latents or len(latents) != len(labels):
         raise ValueError(f"need one label per latent and at least one latent; got {len(latents)} "
                          f"latents and {len(labels)} labels")
     checks.integer("steps", steps, minimum=1)
+    keep = _distinct(obs)  # once here, not once per frame (the slow part on 5,000 frames)
+    z_kept, obs_kept = z[keep], obs[keep]
     frames = {}
     for latent, label in zip(latents, labels, strict=True):
         checks.index("latent", latent, z.shape[1])
         values = np.unique(np.quantile(z[:, latent], np.linspace(0.02, 0.98, steps)))
         frames[label] = [(f"z = {value:+.2f}: the {count} closest distinct frames",
-                          _row_png(nearest_observations(z, obs, latent, float(value), count=count, seed=seed)))
+                          _row_png(nearest_observations(z_kept, obs_kept, latent, float(value), count=count,
+                                                        seed=seed)))
                          for value in values]
     return frame_slider(frames, width=width, pixelated=True)
