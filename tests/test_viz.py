@@ -228,6 +228,7 @@ def test_frame_slider_embeds_every_frame_for_its_script():
     assert sum("display:none" not in tag for tag in shown) == 1   # without a script: the selected frame
     script = page.split("<script>", 1)[1]
     assert "img[data-step]" in script and "data-group" in script and "dataset.step" in script
+    assert repr(slider) == "<FrameSlider: 4 frames>"  # a notebook's text/plain does not hold the frames twice
     assert "<select" not in frame_slider({"only": [("a", pngs[0])]}).html
     with pytest.raises(ValueError, match="PNG"):
         frame_slider({"x": [("a", b"not a png")]})

@@ -96,7 +96,7 @@ def _check_pngs(frames) -> None:
         raise ValueError("every frame must be PNG bytes (see actlib.viz.figure_png)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class FrameSlider:
     """The page fragment of :func:`frame_slider`; a cell displaying it renders ``html``."""
 
@@ -104,6 +104,9 @@ class FrameSlider:
 
     def _repr_html_(self) -> str:
         return self.html
+
+    def __repr__(self) -> str:  # the text/plain beside the HTML: short, not the embedded frames again
+        return f"<FrameSlider: {self.html.count('<img ')} frames>"
 
 
 # Shows the frame of the chosen group and step; the script sits right after its widget.
