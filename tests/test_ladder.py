@@ -221,3 +221,43 @@ def test_report_names_the_factor_most_determined_by_the_others():
                    ch3_ladder_a_taxi_visgrid=_record([0.4], [0.5], b=(0.1, 0.1, 0.1, 0.1, 0.3, 0.0)))
     said = report.verdicts(records)["ch03_ladder_b_taxi"]
     assert "is riding (b = 0.900), against b = 0.300 under the visgrid protocol" in said
+
+
+def test_markov_rung_changes_one_setting_of_the_grid2d_and_taxi_cells():
+    rungs = ladder.ladder()
+    for domain in ("grid2d", "taxi"):
+        reference = rungs[f"ch3_ladder_d_{domain}_ours"].cell("markov")
+        for variant, changed in (("unbounded", {"encoder_bounded": False}), ("no_smooth", {"lambda_smooth": 0.0})):
+            cell = rungs[f"ch3_ladder_g_{domain}_{variant}"].cell("markov")
+            assert dict(cell.method_config) == {**dict(reference.method_config), **changed}
+            assert (cell.steps, cell.batch_size, cell.learning_rate) == (reference.steps, reference.batch_size,
+                                                                         reference.learning_rate)
+    msa = rungs["ch3_ladder_g_grid2d_msa_gridworld"].cell("markov")
+    assert (msa.batch_size, msa.learning_rate) == (2048, 3e-3)
+    assert dict(msa.method_config)["encoder_hidden"] == (32,)
+
+
+def test_an_unbounded_markov_encoder_leaves_the_unit_box():
+    import jax
+    import jax.numpy as jnp
+
+    from actlib.methods.markov import MarkovConfig, markov
+
+    obs = 50.0 * jax.random.normal(jax.random.key(0), (64, 8))
+    for bounded in (True, False):
+        method = markov(MarkovConfig(n_factors=2, n_actions=3, encoder_bounded=bounded), (8,))
+        z = method.encode(method.init(jax.random.key(1)), obs)
+        assert (float(jnp.abs(z).max()) <= 1.0) == bounded
+
+
+def test_markov_verdict_reads_each_setting_against_the_reference():
+    from actlib.experiments import ladder_report as report
+
+    records = {name: None for name in ladder.ladder()}
+    records.update(ch3_ladder_d_grid2d_ours=_record([0.90, 0.92], [0.95, 0.97]),
+                   ch3_ladder_g_grid2d_unbounded={"values": {"methods": {"markov": {"per_seed": [
+                       {"seed": 0, "diag": 0.55}, {"seed": 1, "diag": 0.60}]}}}})
+    text = report.markov_verdict(records, "grid2d")
+    assert "averages a diag of 0.960" in text and "unbounded moves it to 0.575, by -0.385 (outside" in text
+    assert "no_smooth is not yet run" in text and "a single setting closes at least half" in text
+    assert "cannot be read yet" in report.markov_verdict({}, "taxi")

@@ -16,10 +16,17 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
 * (b) a CNN encoder instead of the flattened-pixel MLP.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
+* (g) the Markov baseline's own settings, one at a time (Grid2D and Taxi): ``tanh`` latents
+  against a linear output (a bounded box has preferred axes, a linear latent space has none),
+  the smoothness term off (the MSA authors' gridworld default), and on Grid2D the authors'
+  gridworld model (32-unit layers, batch 2048, learning rate 3e-3, no smoothness). Our Markov
+  scores far above the thesis's on both (quick Grid2D and Taxi diag against Table 3.2's 0.521 and
+  0.281); these say which setting, if any, is the difference.
 
 A rung that changes the data (a, d) trains the Markov baseline beside ACF on the same data with the
 same budget and seeds; a rung that changes ACF only (b, c, e) is compared with ACF of rung (d) on
-our protocol, which has the same data, seeds and budget.
+our protocol, which has the same data, seeds and budget; rung (g) is compared with Markov of rung
+(d) on our protocol (Grid2D has only ours, and its rung (d) is the untuned quick cell of both methods).
 
 ``b_j`` (:func:`cell_mean_r2`) is the held-out R² of predicting factor j by its mean within the
 cell of the other factors' joint value (the statistic of ``docs/reference/taxi_grid_reference.md``);
@@ -66,6 +73,7 @@ RUNG_TITLES: dict[str, str] = {
     "b": "CNN vs flattened-MLP encoder",
     "e": "latent noise and λ weights",
     "f": "the two readings of ζ",
+    "g": "the Markov baseline's settings",
 }
 #: The observation of rung (a) is ``4 K`` wide (as the toy DBN's 16 for K = 4) and 3 layers deep.
 MIXING_WIDTH_PER_FACTOR = 4
@@ -84,6 +92,9 @@ class Protocol:
 
 #: Data protocols per domain; ``"ours"`` is what the Table 3.2 cells collect.
 PROTOCOLS: dict[str, dict[str, Protocol]] = {
+    "grid2d": {
+        "ours": Protocol(description="100-step uniform-policy episodes from uniform exploring starts"),
+    },
     "taxi": {
         "ours": Protocol(description="100-step uniform-policy episodes; passenger at a depot or riding "
                                      "(P(riding) = 0.5 at reset)"),
@@ -101,7 +112,7 @@ PROTOCOLS: dict[str, dict[str, Protocol]] = {
 #: The reference protocol of each domain (rungs a and d).
 REFERENCE_PROTOCOL: dict[str, str] = {"taxi": "visgrid", "doorkey": "navix"}
 _INPUTS = ("pixels", "mixed_factors")
-_BUDGET_FIELDS = ("n_train", "n_eval", "steps", "batch_size")
+_BUDGET_FIELDS = ("n_train", "n_eval", "steps", "batch_size", "learning_rate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,8 +126,8 @@ class Rung:
         inputs: ``"pixels"`` (the rendered observations) or ``"mixed_factors"`` (rung a).
         methods: ``(method, ACF/Markov config overrides)`` pairs, trained in order.
         seeds: training seeds (the data are the same for every seed).
-        budget: overrides of the quick cell's budget fields (``n_train``, ``n_eval``, ``steps``,
-            ``batch_size``), e.g. for a smoke test; empty for the stored ladder.
+        budget: overrides of the quick cell's training fields (``n_train``, ``n_eval``, ``steps``,
+            ``batch_size``, ``learning_rate``), e.g. for a smoke test or rung (g)'s reference model.
     """
 
     rung: str
@@ -126,7 +137,7 @@ class Rung:
     inputs: str = "pixels"
     methods: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (("acf", ()), ("markov", ()))
     seeds: tuple[int, ...] = (0, 1)
-    budget: tuple[tuple[str, int], ...] = ()
+    budget: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if self.rung not in RUNG_TITLES:
@@ -191,6 +202,17 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     }
     for (rung, variant), overrides in acf_only.items():
         rungs.append(Rung(rung, "taxi", variant, methods=(("acf", overrides),), seeds=seeds))
+    rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
+    markov_only = {
+        "unbounded": ((("encoder_bounded", False),), ()),
+        "no_smooth": ((("lambda_smooth", 0.0),), ()),
+    }
+    msa_gridworld = ((("discriminator_hidden", (32,)), ("encoder_hidden", (32,)), ("inverse_hidden", (32,)),
+                      ("lambda_smooth", 0.0)), (("batch_size", 2048), ("learning_rate", 3e-3)))
+    for domain in ("grid2d", "taxi"):
+        variants = {**markov_only, **({"msa_gridworld": msa_gridworld} if domain == "grid2d" else {})}
+        for variant, (overrides, budget) in variants.items():
+            rungs.append(Rung("g", domain, variant, methods=(("markov", overrides),), seeds=seeds, budget=budget))
     return {r.name: r for r in rungs}
 
 
@@ -263,7 +285,7 @@ def marginals(domain: str, states) -> dict[str, float]:
     """Probabilities of the events the references quote, over states ``[N, K]`` of ``domain``.
 
     Taxi: riding, taxi on the passenger's cell, a waiting passenger on a depot. DoorKey: key held,
-    door locked / closed / open.
+    door locked / closed / open. Grid2D: none (its two coordinates are all it has).
     """
     from actlib.envs import doorkey, taxi
 
@@ -283,6 +305,8 @@ def marginals(domain: str, states) -> dict[str, float]:
                 "door_locked": float((door == mg.DOOR_LOCKED).mean()),
                 "door_closed": float((door == mg.DOOR_CLOSED).mean()),
                 "door_open": float((door == mg.DOOR_OPEN).mean())}
+    if domain == "grid2d":
+        return {}
     raise ValueError(f"domain must be one of {sorted(PROTOCOLS)}; got {domain!r}")
 
 
@@ -381,12 +405,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from actlib.results import provenance
 
     parser = argparse.ArgumentParser(prog="python -m actlib.experiments.ladder", description=__doc__.split("\n")[0])
-    parser.add_argument("rungs", nargs="*", choices=sorted(RUNG_TITLES), help="rungs to run (default: all)")
+    # no argparse ``choices`` here: Python 3.11 checks an empty ``nargs="*"`` list against them and refuses it
+    parser.add_argument("rungs", nargs="*", help=f"rungs to run, of {sorted(RUNG_TITLES)} (default: all)")
     parser.add_argument("--domains", nargs="+", choices=sorted(PROTOCOLS), default=sorted(PROTOCOLS))
     parser.add_argument("--variants", nargs="+", default=None, help="only these variant names")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--list", action="store_true", help="list the variants and whether they are stored")
     args = parser.parse_args(argv)
+    unknown = sorted(set(args.rungs) - set(RUNG_TITLES))
+    if unknown:
+        parser.error(f"unknown rungs {unknown}; choose from {sorted(RUNG_TITLES)}")
     chosen = [r for r in ladder(args.seeds).values()
               if (not args.rungs or r.rung in args.rungs) and r.domain in args.domains
               and (args.variants is None or r.variant in args.variants)]

@@ -13,7 +13,8 @@ Verdict rules, stated once so that every sentence of the chapter follows them:
   have) between a variant and its reference, at the same budget: for rung (d), the reference protocol against
   ours; for rung (a), our data through the mixing against our pixels (and the reference protocol
   through the mixing against ours); for rungs (b), (c), (e), the variant against rung (d) on our
-  protocol. It is *clear* when the two seed ranges do not overlap.
+  protocol; for rung (g), Markov's diagonal against Markov's of rung (d) on our protocol. It is
+  *clear* when the two seed ranges do not overlap.
 * A factor is *recovered* in a run when its aligned R² (the diagonal entry after Hungarian
   alignment) is above :data:`RECOVERED_R2` in every seed.
 * The *gap* of a domain is the thesis's ACF mean diagonal (Table 3.2) minus ours on pixels at the
@@ -30,7 +31,8 @@ import numpy as np
 from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
-__all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows", "verdicts"]
+__all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
+           "markov_verdict", "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
 
@@ -247,9 +249,41 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
     return text + "; rung (a) does not single out perception or the objective either"
 
 
+def markov_verdict(records: Records, domain: str) -> str:
+    """Rung (g) on ``domain``: how far each Markov setting moves its quick diag, against the thesis's."""
+    thesis = TABLE_3_2["markov"][domain]["diag"][0]
+    reference = diag_by_seed(records, _name("d", domain, "ours"), "markov")
+    if reference is None:
+        return f"rung (g) on {domain} cannot be read yet (its reference, rung (d) on our protocol, is not run)"
+    base = float(np.mean(list(reference.values())))
+    text = (f"our untuned quick Markov on {domain} averages a diag of {base:.3f} ({_fmt(list(reference.values()))}) "
+            f"against the thesis's {thesis:.3f}")
+    moves = []
+    for name, rung in _ladder.ladder().items():
+        if rung.rung != "g" or rung.domain != domain:
+            continue
+        values = diag_by_seed(records, name, "markov")
+        if values is None:
+            moves.append(f"{rung.variant} is not yet run")
+            continue
+        change = effect(values, reference)
+        moves.append(_shift(change, f"{rung.variant} moves it to {np.mean(list(values.values())):.3f},"))
+    if not moves:
+        return text
+    text += "; " + "; ".join(moves)
+    stored = [diag_by_seed(records, name, "markov") for name, rung in _ladder.ladder().items()
+              if rung.rung == "g" and rung.domain == domain]
+    lowest = min((float(np.mean(list(v.values()))) for v in stored if v), default=None)
+    if lowest is not None and base > thesis:
+        reaches = lowest <= thesis + (base - thesis) / 2
+        text += (f"; {'a' if reaches else 'no'} single setting closes at least half of the distance to the thesis's "
+                 "Markov" + ("" if reaches else ", so our Markov's strength is not one of these settings"))
+    return text
+
+
 def verdicts(records: Records) -> dict[str, str]:
     """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
-    out: dict[str, str] = {}
+    out: dict[str, str] = {f"ch03_ladder_g_{domain}": markov_verdict(records, domain) for domain in ("grid2d", "taxi")}
     for domain in ("taxi", "doorkey"):
         ref = _ladder.REFERENCE_PROTOCOL[domain]
         thesis = TABLE_3_2["acf"][domain]["diag"][0]

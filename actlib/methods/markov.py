@@ -64,6 +64,8 @@ class MarkovConfig:
         smooth_threshold: ``d_0`` of the smoothness penalty.
         encoder: ``"mlp"`` (flattened observations, the default, as ACF) or ``"cnn"`` (images only).
         encoder_hidden: MLP hidden widths of the encoder (the CNN's dense part for images).
+        encoder_bounded: ``tanh`` on the latents (the authors' ``PhiNet``, the default); False
+            gives a linear output layer, whose latent space has no preferred axes.
         inverse_hidden: hidden widths of the inverse model ``I``.
         discriminator_hidden: hidden widths of the ratio discriminator ``D``.
     """
@@ -76,6 +78,7 @@ class MarkovConfig:
     smooth_threshold: float = 0.1
     encoder: str = "mlp"
     encoder_hidden: Sequence[int] = (256, 256)
+    encoder_bounded: bool = True
     inverse_hidden: Sequence[int] = (64,)
     discriminator_hidden: Sequence[int] = (64,)
 
@@ -111,7 +114,7 @@ class MarkovModel(nn.Module):
     def setup(self):
         c = self.config
         self.encoder = make_encoder(self.obs_shape, c.n_factors, kind=c.encoder, hidden=tuple(c.encoder_hidden),
-                                    input_mean=self.input_mean)
+                                    bounded=c.encoder_bounded, input_mean=self.input_mean)
         self.inverse = _MLP((*c.inverse_hidden, c.n_actions))
         self.discriminator = _MLP((*c.discriminator_hidden, 1))
 
