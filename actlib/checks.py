@@ -22,34 +22,47 @@ Rules shared by all of them:
 
 The functions, by kind of argument:
 
-* scalars: :func:`is_int`, :func:`is_real`, :func:`integer`, :func:`positive_int`,
-  :func:`index`, :func:`real`, :func:`positive`, :func:`non_negative`, :func:`probability`,
-  :func:`one_of`;
+* scalars: :func:`is_int`, :func:`is_real`, :func:`is_flag`, :func:`integer`,
+  :func:`positive_int`, :func:`index`, :func:`real`, :func:`positive`, :func:`non_negative`,
+  :func:`probability`, :func:`one_of`;
+* configs: :func:`fields` checks each field of a dataclass against its annotation;
 * arrays: :func:`as_float`, :func:`check_finite`, :func:`finite`, :func:`as_index`,
-  :func:`vector`, :func:`matrix`, :func:`samples`, :func:`same_n`, :func:`nonconstant`;
-* discrete actions: :func:`action`, :func:`actions`.
+  :func:`vector`, :func:`matrix`, :func:`samples`, :func:`at_most_one`, :func:`same_n`,
+  :func:`nonconstant`;
+* discrete actions: :func:`action`, :func:`actions`;
+* memory: :func:`allocation` refuses an argument whose estimated allocation exceeds
+  :func:`max_bytes` (16 GiB by default, ``$ACTLIB_MAX_BYTES`` to change it), before allocating.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Collection
+import os
+from collections.abc import Collection, Iterable
 from typing import Any
 
 import numpy as np
 
 __all__ = [
+    "MAX_BYTES",
+    "MAX_BYTES_ENV",
     "action",
     "actions",
+    "allocation",
     "as_float",
     "as_index",
+    "at_most_one",
     "check_finite",
+    "fields",
     "finite",
     "index",
     "integer",
+    "is_flag",
     "is_int",
     "is_real",
     "matrix",
+    "max_bytes",
     "non_negative",
     "nonconstant",
     "one_of",
@@ -203,6 +216,56 @@ def probability(name: str, value: Any) -> float:
     return real(name, value, low=0.0, high=1.0, what="a probability")
 
 
+def is_flag(value: Any) -> bool:
+    """Whether ``value`` is a truth value: ``bool`` or ``np.bool_`` (not ``1``, not a truthy string)."""
+    return isinstance(value, bool | np.bool_)
+
+
+#: The kinds of scalar a dataclass field annotation names, and the test a value must pass.
+_KINDS = {"int": (is_int, "an integer (not a bool)"), "float": (is_real, "a real number (not a bool)"),
+          "bool": (is_flag, "True or False")}
+
+
+def _field_kind(annotation: str) -> tuple[str, bool, bool] | None:
+    """``(kind, optional, sequence)`` of a field annotation such as ``"int | None"`` or
+    ``"Sequence[int]"`` / ``"tuple[float, ...]"``; None for any other annotation."""
+    parts = [p.strip() for p in annotation.split("|")]
+    optional = "None" in parts
+    parts = [p for p in parts if p != "None"]
+    if len(parts) != 1:
+        return None
+    inner = parts[0]
+    for prefix in ("Sequence[", "tuple["):
+        if inner.startswith(prefix) and inner.endswith("]"):
+            items = {p.strip() for p in inner[len(prefix):-1].split(",")} - {"..."}
+            return (items.pop(), optional, True) if len(items) == 1 and items <= set(_KINDS) else None
+    return (inner, optional, False) if inner in _KINDS else None
+
+
+def fields(config: Any) -> None:
+    """Refuse a field of the dataclass ``config`` whose value is not the kind its annotation names.
+
+    Fields annotated ``int``, ``float`` or ``bool`` (with ``| None``: None too), or a sequence of
+    one of them (``Sequence[int]``, ``tuple[float, ...]``; a lone value is a sequence of one), are
+    checked with :func:`is_int`, :func:`is_real` and :func:`is_flag`: NumPy scalars are valid,
+    ``True`` is neither an integer nor a number, and ``1`` or ``'no'`` is not a flag. Other
+    annotations are left to the config's own checks, and so are ranges and NaN.
+
+    Raises:
+        ValueError: ``"ACFConfig.lambda_align must be a real number (not a bool); got True"``.
+    """
+    for field in dataclasses.fields(config):
+        kind = _field_kind(field.type) if isinstance(field.type, str) else None
+        value = getattr(config, field.name)
+        if kind is None or (kind[1] and value is None):
+            continue
+        test, want = _KINDS[kind[0]]
+        items = tuple(value) if kind[2] and isinstance(value, Iterable) and not isinstance(value, str) else (value,)
+        if not all(test(item) for item in items):
+            raise ValueError(f"{type(config).__name__}.{field.name} must be {want}"
+                             f"{', or a sequence of them' if kind[2] else ''}; got {value!r}")
+
+
 def one_of(name: str, value: Any, choices: Collection[Any]) -> Any:
     """``value`` unchanged, checked to be one of ``choices`` (``value in choices``).
 
@@ -352,6 +415,21 @@ def samples(name: str, x: Any, *, allow_blocks: bool) -> tuple[np.ndarray, list[
     return a, implied
 
 
+def at_most_one(name: str, a: np.ndarray, *, atol: float = 1e-9) -> None:
+    """Refuse entries above 1 (beyond ``atol`` of rounding) in the numeric array ``a`` of R² values
+    (``R² = 1 - SSE / SST <= 1``; negative values are valid R², so there is no lower bound).
+
+    Raises:
+        ValueError: ``"R holds R² values, which are at most 1; found 2 above 1 (largest 1.7), first
+            at index (0, 1)"``.
+    """
+    above = a > 1.0 + atol
+    if above.any():
+        first = tuple(int(i) for i in np.argwhere(above)[0])
+        raise ValueError(f"{name} holds R² values, which are at most 1; found {int(above.sum())} above 1 "
+                         f"(largest {a.max():.6g}), first at index {first}")
+
+
 def same_n(**arrays: np.ndarray) -> int:
     """The common leading size ``N`` of the named arrays, checked to be equal.
 
@@ -415,3 +493,59 @@ def actions(values: Any, n_actions: int, *, name: str = "actions") -> np.ndarray
     if a.size and (a.min() < 0 or a.max() >= n_actions):
         raise ValueError(f"{name} must lie in [0, {n_actions}); got values in [{a.min()}, {a.max()}]")
     return a.astype(np.int64)
+
+
+# -- memory ------------------------------------------------------------------------------------
+
+#: The default largest allocation one argument may ask for: 16 GiB, two thirds of a 24 GB laptop's
+#: memory (the rest is the system's, the interpreter's and the copies a caller makes next).
+MAX_BYTES = 16 * 2**30
+#: The environment variable that replaces :data:`MAX_BYTES` (a number of bytes, e.g. ``64e9``).
+MAX_BYTES_ENV = "ACTLIB_MAX_BYTES"
+
+
+def _size(n_bytes: float) -> str:
+    """``n_bytes`` in binary units: ``"2.4 GiB"`` (an astronomically large count as a power of 2)."""
+    if n_bytes >= 2**1000:
+        return f"2**{int(n_bytes).bit_length() - 1} B"
+    units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB")
+    step = min(int(math.log(max(n_bytes, 1), 1024)), len(units) - 1)
+    return f"{int(n_bytes)} B" if step == 0 else f"{n_bytes / 1024**step:.4g} {units[step]}"
+
+
+def max_bytes() -> int:
+    """The allocation limit of :func:`allocation`: ``$ACTLIB_MAX_BYTES`` if set and non-empty (read on
+    every call), else :data:`MAX_BYTES`.
+
+    Raises:
+        ValueError: the variable is not a positive number of bytes.
+    """
+    raw = os.environ.get(MAX_BYTES_ENV, "").strip()
+    if not raw:
+        return MAX_BYTES
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"${MAX_BYTES_ENV} must be a positive number of bytes; got {raw!r}")
+    return int(value)
+
+
+def allocation(name: str, n_bytes: float, *, what: str, limit: float | None = None) -> None:
+    """Refuse an argument whose allocation, estimated *before* making it, exceeds ``limit``.
+
+    Args:
+        name: the argument that sets the size (with its value, where that helps: ``"size=200"``).
+        n_bytes: the estimated peak bytes (an ``int`` or ``float``; Python ints do not overflow).
+        what: what would be allocated, for the message (``"Grid2D's table of cell images"``).
+        limit: the largest allowed ``n_bytes`` (default :func:`max_bytes`).
+
+    Raises:
+        ValueError: ``"size=200 asks for about 1.9 TiB (Grid2D's table of cell images), more than
+            the limit of 16 GiB ($ACTLIB_MAX_BYTES to change it)"``.
+    """
+    limit = max_bytes() if limit is None else limit
+    if n_bytes > limit:
+        raise ValueError(f"{name} asks for about {_size(n_bytes)} ({what}), more than the limit of "
+                         f"{_size(limit)} (${MAX_BYTES_ENV} to change it)")

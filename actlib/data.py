@@ -318,6 +318,8 @@ def _read_verified(path: Path, meta_path: Path) -> dict[str, np.ndarray] | None:
         return None
     try:
         meta = json.loads(meta_path.read_text())
+        if not isinstance(meta, dict):
+            raise ValueError(f"its sidecar {meta_path.name} holds {json.dumps(meta)[:40]}, not a JSON object")
         if meta.get("format") != _CACHE_FORMAT or sha256_file(path) != meta.get("sha256"):
             raise ValueError("checksum mismatch")
         return load_npz(path)
@@ -333,7 +335,8 @@ def cached_dataset(name: str, config: Mapping[str, Any], build: Callable[[], Map
 
     The arrays are stored as ``<root>/<name>-<config_hash>.npz`` with a sidecar ``.json`` holding
     the config and the file's sha256. A file whose checksum does not match (truncated, edited,
-    half-written by another tool) is reported with a warning and rebuilt, never used.
+    half-written by another tool), or whose sidecar is not a JSON object with that checksum, is
+    reported with a warning and rebuilt, never used.
 
     Args:
         name: dataset family name (e.g. ``"grid2d"``).

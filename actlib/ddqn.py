@@ -75,7 +75,7 @@ class DDQNConfig:
 
     def __post_init__(self):
         check_config_numbers(self, sizes=("hidden", "batch_size", "buffer_size", "train_every", "target_period",
-                                          "epsilon_decay"))
+                                          "epsilon_decay"), widths=("hidden",))
         checks.real("gamma", self.gamma, low=0.0, high=1.0, high_open=True)
         for name in ("learning_rate", "huber_delta"):
             checks.positive(name, getattr(self, name))

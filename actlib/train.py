@@ -69,6 +69,13 @@ def default_optimizer(learning_rate: float = 1e-3, weight_decay: float = 1e-4) -
     return optax.adamw(learning_rate, weight_decay=weight_decay)
 
 
+def _nbytes(tree) -> int:
+    """Bytes of the arrays (or ``jax.ShapeDtypeStruct`` s) of a pytree; PRNG keys count as their data."""
+    return sum(math.prod(leaf.shape) * (8 if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key)
+                                        else np.dtype(leaf.dtype).itemsize)
+               for leaf in jax.tree_util.tree_leaves(tree))
+
+
 def _dataset_size(data) -> int:
     leaves = jax.tree_util.tree_leaves(data)
     if not leaves:
@@ -262,7 +269,9 @@ def fit(
         A :class:`FitResult` with the trained parameters and per-step loss history.
 
     Raises:
-        ValueError / TypeError: invalid sizes, seeds or data, before any compilation.
+        ValueError / TypeError: invalid sizes, seeds or data, before any compilation, or
+            parameters that with their optimiser state and gradients would take more than
+            :func:`actlib.checks.max_bytes` (their shapes traced, nothing allocated).
         TrainingDivergedError: the loss became NaN/Inf; the message names the first bad step and seed.
     """
     checks.one_of("loop", loop, LOOPS)
@@ -291,7 +300,11 @@ def fit(
         return (params, optimizer.init(params)), train_key
 
     keys = jnp.stack([jax.random.key(s) for s in seed_list])
-    carry, train_keys = jax.jit(jax.vmap(init_one))(keys)
+    init_all = jax.jit(jax.vmap(init_one))
+    (params_shape, _), _ = shapes = jax.eval_shape(init_all, keys)  # traced, nothing allocated
+    checks.allocation("init_fn", _nbytes(shapes) + _nbytes(params_shape),
+                      what=f"the parameters of {len(seed_list)} seed(s), their optimiser state and gradients")
+    carry, train_keys = init_all(keys)
     run_chunk = _chunk_runner(run, step, loop, seed_batching)
 
     losses: list[np.ndarray] = []
@@ -299,7 +312,7 @@ def fit(
     done, earlier_s, sittings = 0, 0.0, 1
     if state is not None:
         optimizer_settings = ("custom" if optimizer_given else
-                              {"adamw": {"learning_rate": learning_rate, "weight_decay": weight_decay}})
+                              {"adamw": {"learning_rate": float(learning_rate), "weight_decay": float(weight_decay)}})
         fingerprint = state.fingerprint(carry, {"steps": steps, "batch_size": batch_size, "n": n,
                                                 "seeds": list(seed_list), "optimizer": optimizer_settings})
         saved = state.load(fingerprint)

@@ -178,6 +178,7 @@ class WorldModelConfig:
     nll_beta: float = 1.0
 
     def __post_init__(self):
+        checks.fields(self)
         checks.positive_int("hidden", self.hidden)
         if self.factored_hidden is not None:
             checks.positive_int("factored_hidden", self.factored_hidden)

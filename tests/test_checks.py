@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 
@@ -246,3 +249,60 @@ def test_actions():
         checks.actions(np.zeros((1, 1), np.int64), 5, name="a")
     with pytest.raises(ValueError, match=r"^actions must lie in \[0, 5\); got values in \[0, 9\]$"):
         checks.actions([0, 9], 5)
+
+
+# -- R² values, configs, memory ----------------------------------------------------------------
+
+
+def test_at_most_one_refuses_r2_above_one_and_allows_rounding_and_negatives():
+    checks.at_most_one("R", np.array([[1.0 + 1e-12, -3.0], [0.5, 0.0]]))  # unclipped R² may be < 0
+    with pytest.raises(ValueError, match=r"^R holds R² values, which are at most 1; found 2 above 1 "
+                                         r"\(largest 1.7\), first at index \(0, 1\)$"):
+        checks.at_most_one("R", np.array([[0.2, 1.5], [1.7, 0.1]]))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Typed:
+    n: int = 1
+    rate: float = 0.5
+    flag: bool = True
+    maybe: int | None = None
+    widths: Sequence[int] = (4, 4)
+    name: str = "x"
+
+
+@pytest.mark.parametrize("field, value", [("n", np.int64(3)), ("rate", np.float32(0.1)), ("rate", 2),
+                                          ("flag", np.bool_(False)), ("maybe", None), ("maybe", np.int8(2)),
+                                          ("widths", (np.int32(3),)), ("widths", 5), ("name", True)])
+def test_fields_accept_numpy_scalars_and_what_the_annotation_allows(field, value):
+    checks.fields(_Typed(**{field: value}))
+
+
+@pytest.mark.parametrize("field, value", [("n", True), ("n", 2.0), ("rate", True), ("rate", "0.5"), ("flag", 1),
+                                          ("flag", "no"), ("maybe", False), ("widths", (4, True)), ("widths", "ab")])
+def test_fields_refuse_bools_for_numbers_and_numbers_for_flags(field, value):
+    with pytest.raises(ValueError, match=rf"^_Typed\.{field} must be "):
+        checks.fields(_Typed(**{field: value}))
+
+
+def test_allocation_refuses_above_the_limit_naming_the_argument_and_the_size(monkeypatch):
+    monkeypatch.delenv(checks.MAX_BYTES_ENV, raising=False)
+    assert checks.max_bytes() == checks.MAX_BYTES == 16 * 2**30
+    checks.allocation("n", checks.MAX_BYTES, what="rows")
+    with pytest.raises(ValueError, match=r"^n=9 asks for about 3 TiB \(rows\), more than the limit of 16 GiB "
+                                         r"\(\$ACTLIB_MAX_BYTES to change it\)$"):
+        checks.allocation("n=9", 3 * 2**40, what="rows")
+    with pytest.raises(ValueError, match=r"about 2\*\*1328 B"):
+        checks.allocation("n", 10**400, what="rows")  # a Python int too large for a float
+    checks.allocation("n", 3 * 2**40, what="rows", limit=4 * 2**40)
+
+
+def test_allocation_limit_from_the_environment(monkeypatch):
+    monkeypatch.setenv(checks.MAX_BYTES_ENV, "1e3")
+    assert checks.max_bytes() == 1000
+    with pytest.raises(ValueError, match=r"^n asks for about 1001 B \(rows\), more than the limit of 1000 B"):
+        checks.allocation("n", 1001, what="rows")
+    for bad in ("lots", "-1", "0", "nan", "inf"):
+        monkeypatch.setenv(checks.MAX_BYTES_ENV, bad)
+        with pytest.raises(ValueError, match=r"^\$ACTLIB_MAX_BYTES must be a positive number of bytes"):
+            checks.max_bytes()

@@ -21,15 +21,17 @@ import textwrap
 import time
 import warnings
 from pathlib import Path
+from unittest import mock
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import actlib
-from actlib import envs, metrics
+from actlib import checks, envs, metrics
 from actlib.data import Transitions
 from actlib.methods import (
     ACFConfig,
@@ -42,6 +44,7 @@ from actlib.methods import (
     PhaseNashConfig,
     VAEConfig,
 )
+from actlib.training_state import TrainingState
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The bad-input suites' settings: 25 examples per property, drawn from a fixed seed so that CI
@@ -221,10 +224,140 @@ def test_method_configs_refuse_non_finite_numbers_and_bad_sizes(cls, data):
     floats, ints = _numeric_fields(cls, required)
     field = data.draw(st.sampled_from(floats + ints))
     if field in floats:
-        bad = data.draw(st.sampled_from([math.nan, math.inf, -math.inf]))
+        bad = data.draw(st.sampled_from([math.nan, math.inf, -math.inf, True, False, np.bool_(True)]))
     else:
-        bad = data.draw(st.integers(-5, 0))
+        bad = data.draw(st.one_of(st.integers(-5, 0), st.sampled_from([True, False, np.bool_(True)])))
     _refused(lambda: cls(**{**required, field: bad}), field)
+
+
+@pytest.mark.parametrize("cls", CONFIGS, ids=lambda c: c.__name__)
+@FUZZ
+@given(data=st.data())
+def test_method_configs_take_numpy_scalars_as_the_numbers_they_hold(cls, data):
+    required = CONFIGS[cls]
+    floats, ints = _numeric_fields(cls, required)
+    field = data.draw(st.sampled_from(floats + ints))
+    value = getattr(cls(**required), field)
+    kind = data.draw(st.sampled_from([np.float32, np.float64] if field in floats else [np.int32, np.int64, np.uint16]))
+    assert getattr(cls(**{**required, field: kind(value)}), field) == pytest.approx(value, rel=1e-6)
+
+
+def _width_fields(cls, required):
+    """The layer-width fields of a config: ``*_hidden`` sequences, ``*_width`` and ``*_channels``."""
+    return [f.name for f in dataclasses.fields(cls) if f.name.endswith(("hidden", "width", "channels"))
+            and getattr(cls(**required), f.name) is not None]
+
+
+@pytest.mark.parametrize("cls", [c for c in CONFIGS if _width_fields(c, CONFIGS[c])], ids=lambda c: c.__name__)
+@FUZZ
+@given(data=st.data())
+def test_method_configs_refuse_widths_whose_parameters_cannot_be_trained_in_memory(cls, data):
+    required = CONFIGS[cls]
+    field = data.draw(st.sampled_from(_width_fields(cls, required)))
+    wide = data.draw(st.integers(10**9, 10**30))
+    default = getattr(cls(**required), field)
+    bad = wide if checks.is_int(default) else (*default, wide)
+    _refused(lambda: cls(**{**required, field: bad}), f"{cls.__name__}.{field}")
+
+
+def _linear_loss(params, batch, key):
+    return jnp.mean((batch["x"] @ params["w"]) ** 2)
+
+
+@FUZZ
+@given(data=st.data())
+def test_fit_takes_numpy_scalars_as_the_numbers_they_hold(tmp_path_factory, data):
+    """``fit(learning_rate=np.float32(1e-3))`` trains (it failed saving its state: float32 is not JSON)."""
+    def scalar(value, kinds):
+        return data.draw(st.sampled_from(kinds))(value)
+
+    state = TrainingState(tmp_path_factory.mktemp("state") / "s.npz", tag="numpy-scalars")
+    x = {"x": np.random.default_rng(0).normal(size=(16, 3)).astype(np.float32)}
+    result = actlib.fit(_linear_loss, lambda key: {"w": jnp.ones((3, 1))}, x, progress=False, state=state,
+                        steps=scalar(3, [np.int32, np.int64]), batch_size=scalar(8, [np.int64, np.uint8]),
+                        seed=scalar(1, [np.int32, np.int64]), learning_rate=scalar(1e-3, [np.float32, np.float64]),
+                        weight_decay=scalar(1e-4, [np.float32, np.float64]))
+    assert result.losses.shape == (3,) and np.all(np.isfinite(result.losses))
+
+
+@FUZZ
+@given(rows=st.integers(10**5, 10**9), seeds=st.integers(1, 4))
+def test_fit_refuses_parameters_beyond_the_memory_limit_before_allocating(rows, seeds):
+    x = {"x": np.zeros((8, 3), np.float32)}
+    _refused(lambda: actlib.fit(_linear_loss, lambda key: {"w": jnp.ones((3, rows)), "v": jnp.ones((rows, 10**5))},
+                                x, steps=1, batch_size=4, seeds=list(range(seeds)), progress=False), "init_fn")
+
+
+# --------------------------------------------------------------------------------------------
+# wrongly typed records: a sidecar or a stored result whose JSON is not what it should be
+# --------------------------------------------------------------------------------------------
+
+_JSON_VALUES = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=False),
+                                      st.text(max_size=5)),
+                            lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                                    st.dictionaries(st.text(max_size=5), inner, max_size=3)),
+                            max_leaves=6)
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_wrongly_typed_dataset_sidecar_is_a_corrupt_entry_rebuilt_with_a_warning(tmp_path_factory, data):
+    from actlib.data import cached_dataset, dataset_cache_path
+
+    root = tmp_path_factory.mktemp("datasets")
+    config, built = {"seed": 0}, []
+
+    def build():
+        built.append(1)
+        return {"x": np.arange(4)}
+
+    cached_dataset("toy", config, build, root=root)
+    sidecar = dataset_cache_path("toy", config, root=root).with_suffix(".json")
+    stored = json.loads(sidecar.read_text())
+    if data.draw(st.booleans()):  # the whole sidecar replaced
+        bad = data.draw(_JSON_VALUES.filter(lambda v: not isinstance(v, dict)))
+    else:  # one of its fields retyped
+        field = data.draw(st.sampled_from(["format", "sha256"]))
+        bad = {**stored, field: data.draw(_JSON_VALUES.filter(lambda v: v != stored[field]))}
+    sidecar.write_text(json.dumps(bad))
+    with pytest.warns(RuntimeWarning, match=r"dataset cache .*toy-.*\.npz failed verification"):
+        again = cached_dataset("toy", config, build, root=root)
+    assert np.array_equal(again["x"], np.arange(4)) and len(built) == 2
+    assert json.loads(sidecar.read_text()) == stored  # rebuilt, the entry is whole again
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_wrongly_typed_stored_result_is_refused_naming_the_file_and_kept(tmp_path_factory, data):
+    folder = tmp_path_factory.mktemp("data")
+    with mock.patch.dict(os.environ, {"ACTLIB_DATA": str(folder)}):
+        _check_retyped_result(folder, data)
+
+
+def _check_retyped_result(folder: Path, data) -> None:
+    import hashlib
+
+    from actlib import results
+
+    path = results.save_result("ch0_typed", {"diag": 0.5}, config={"steps": 1}, seeds=[0], wall_time_s=1.0,
+                               command="python -m actlib.reproduce ch0", origin={"git_commit": "test"})
+    record = json.loads(path.read_text())
+    if data.draw(st.booleans()):
+        bad = data.draw(_JSON_VALUES.filter(lambda v: not isinstance(v, dict)))
+    else:
+        field = data.draw(st.sampled_from(sorted(record)))
+        kind = type(record[field])
+        bad = {**record, field: data.draw(_JSON_VALUES.filter(lambda v: isinstance(v, bool) or not isinstance(v, kind)))}
+        if field == "wall_time_s" and type(bad[field]) is int and bad[field] >= 0:
+            return  # an integer wall time is a valid number of seconds
+    payload = json.dumps(bad).encode()
+    path.write_bytes(payload)  # registered as it is now: the checksum matches, the record does not
+    manifest_path = folder / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    manifest["files"]["results/ch0_typed.json"] = {"sha256": hashlib.sha256(payload).hexdigest(), "size": len(payload)}
+    manifest_path.write_text(json.dumps(manifest))
+    _refused(lambda: results.load_result("ch0_typed"), "ch0_typed.json")
+    assert path.read_bytes() == payload  # refused, not removed or rewritten
 
 
 # --------------------------------------------------------------------------------------------
@@ -268,6 +401,30 @@ def test_unknown_names_are_key_errors_that_list_the_known_ones(name):
 @given(n=st.integers(max_value=0))
 def test_collectors_refuse_non_positive_sizes(n):
     _refused(lambda: envs.collect("grid2d", n, seed=0), "n_transitions")
+
+
+# each constructor argument that sets an image or table size, and an argument it is named with
+_SIZED = {"grid2d": ("size", "cell_px", "render_scale"), "taxi": ("cell_px", "border_px", "render_cell_px"),
+          "fourrooms": ("tile_size", "render_tile_size"), "doorkey": ("size", "tile_size", "render_tile_size"),
+          "lamp": ("render_scale",)}
+
+
+@pytest.mark.parametrize("name", _SIZED)
+@FUZZ
+@given(data=st.data())
+def test_environments_refuse_huge_or_boolean_sizes_before_allocating(name, data):
+    field = data.draw(st.sampled_from(_SIZED[name]))
+    bad = data.draw(st.one_of(st.integers(10**5, 10**40), st.sampled_from([True, np.bool_(True)])))
+    _refused(lambda: envs.make(name, **{field: bad}), field)
+
+
+@FUZZ
+@given(name=st.sampled_from(["grid2d", "taxi", "dbn_diagonal"]),
+       sizes=st.one_of(st.tuples(st.integers(10**11, 10**40), st.integers(1, 10**40)),  # many transitions
+                       st.tuples(st.integers(1, 1000), st.integers(10**11, 10**40))))  # one huge episode
+def test_collectors_refuse_arrays_beyond_the_memory_limit_before_allocating(name, sizes):
+    n, length = sizes  # at least 10**11 steps of at least 100 bytes: far above the 16 GiB limit
+    _refused(lambda: envs.collect(name, n, seed=0, episode_length=length), "n_transitions")
 
 
 @FUZZ

@@ -51,6 +51,19 @@ def merge(st: State, fresh: State, where: np.ndarray) -> State:
     return out
 
 
+def check_frame(name: str, value: int, side: int, *, channels: int = 3) -> None:
+    """Refuse a pixel size ``name=value`` whose ``[side, side, channels]`` frames would not fit in memory.
+
+    A renderer holds a few float32 copies of a frame at once: the estimate is 16 bytes per pixel
+    channel, checked against :func:`actlib.checks.max_bytes` before anything is drawn.
+
+    Raises:
+        ValueError: ``"tile_size=100000 asks for about 48.4 TiB (...), more than the limit ..."``.
+    """
+    checks.allocation(f"{name}={value}", 16 * side * side * channels,
+                      what=f"{side} x {side} x {channels} frames, 16 bytes per pixel channel")
+
+
 def upscale(image: np.ndarray, factor: int) -> np.ndarray:
     """Nearest-neighbour upscaling of ``[H, W, C]`` by an integer factor."""
     return np.repeat(np.repeat(image, factor, axis=0), factor, axis=1)

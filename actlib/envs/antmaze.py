@@ -173,6 +173,7 @@ class AntmazeConfig:
     gamma: float = 0.99
 
     def __post_init__(self):
+        checks.fields(self)
         for field in dataclasses.fields(self):
             checks.finite(field.name, getattr(self, field.name))
         for name in ("distance", "tolerance"):

@@ -15,6 +15,7 @@ block of ``episode_length`` transitions.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -69,6 +70,11 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
         (``float32 [N, 16]`` for the toy DBN domains: the observation space's dtype and shape),
         ``action`` ``int32 [N]``, ``state``/``next_state`` ``float32 [N, K]``, ``reward``
         ``float32 [N]`` and ``done`` ``bool [N]`` (termination, not truncation).
+
+    Raises:
+        ValueError: a bad argument, or arrays (``ceil(N / episode_length) * episode_length`` steps,
+            observations included) larger than :func:`actlib.checks.max_bytes`, refused before
+            they are allocated.
     """
     from actlib.envs import make
 
@@ -87,6 +93,11 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
     n_envs = -(-n // length)
     shape = env.observation_space.shape
     dtype = env.observation_space.dtype  # uint8 images; float32 for the toy DBN domains
+    # per collected step: obs and next_obs, state and next_state (float32), action, reward, done
+    row_bytes = 2 * math.prod(shape) * dtype.itemsize + 2 * 4 * env.n_factors + 4 + 4 + 1
+    checks.allocation(f"n_transitions={n} with episode_length={length}", n_envs * length * row_bytes,
+                      what=f"ceil(n_transitions / episode_length) * episode_length steps of {row_bytes} bytes, "
+                           "observations included")
     obs_all = np.empty((n_envs, length, *shape), dtype)
     next_all = np.empty((n_envs, length, *shape), dtype)
     state_all = np.empty((n_envs, length, env.n_factors), np.float32)

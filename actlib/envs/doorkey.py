@@ -57,7 +57,7 @@ from minigrid.envs import DoorKeyEnv
 
 from actlib import checks
 from actlib.envs import _minigrid as mg
-from actlib.envs._base import BatchEnv, State
+from actlib.envs._base import BatchEnv, State, check_frame
 
 # Our action index -> Minigrid's native action (done=6, left=0, right=1, forward=2, pickup=3, toggle=5).
 NATIVE_ACTIONS = (6, 0, 1, 2, 3, 5)
@@ -101,6 +101,8 @@ class DoorKey(BatchEnv):
         self.terminate_at_goal = bool(terminate_at_goal)
         self.reclosable_door = bool(reclosable_door)
         side = self.size * self.tile_size
+        check_frame(f"size={self.size} with tile_size", self.tile_size, side)
+        check_frame(f"size={self.size} with render_tile_size", self.render_tile_size, self.size * self.render_tile_size)
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._mg = DoorKeyEnv(size=self.size, max_steps=10**9)  # layout generator and test reference
 

@@ -35,7 +35,7 @@ from minigrid.envs import FourRoomsEnv
 
 from actlib import checks
 from actlib.envs import _minigrid as mg
-from actlib.envs._base import BatchEnv, State
+from actlib.envs._base import BatchEnv, State, check_frame
 
 GRID = 19
 # Moving actions -> direction of the move, as an offset added to the heading (mod 4).
@@ -63,6 +63,8 @@ class FourRooms(BatchEnv):
         self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
         self.terminate_at_goal = bool(terminate_at_goal)
         side = GRID * self.tile_size
+        check_frame("tile_size", self.tile_size, side)
+        check_frame("render_tile_size", self.render_tile_size, GRID * self.render_tile_size)
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._mg = FourRoomsEnv(max_steps=10**9)  # layout generator (and reference in tests)
 

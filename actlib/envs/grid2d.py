@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from actlib import checks
-from actlib.envs._base import BatchEnv, State, add_pixel_noise, upscale
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, check_frame, upscale
 
 # (dx, dy) per action: noop, up, down, left, right.
 MOVES = np.array([[0, 0], [0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)
@@ -67,6 +67,11 @@ class Grid2D(BatchEnv):
         max_steps: episode length before truncation, default 100.
         render_mode: ``None`` or ``"rgb_array"``.
         render_scale: upscaling of ``render()`` frames, default 10.
+
+    Raises:
+        ValueError: a bad argument, or a ``size`` / ``cell_px`` whose table of cell images (about
+            ``48 * size**4 * cell_px**2`` bytes at its peak: 2.1 GiB at size 48) is larger than
+            :func:`actlib.checks.max_bytes`, refused before it is built.
     """
 
     factor_names = ("x", "y")
@@ -84,6 +89,10 @@ class Grid2D(BatchEnv):
         self.noise_std = checks.non_negative("noise_std", noise_std)
         self.render_scale = checks.positive_int("render_scale", render_scale)
         side = self.size * self.cell_px
+        # the float64 table [size**2, side, side] and the blur's copies of it: about 6 tables at the peak
+        checks.allocation(f"size={self.size} with cell_px={self.cell_px}", 6 * 8 * self.size**2 * side**2,
+                          what="Grid2D's table of blurred cell images, 48 * size**4 * cell_px**2 bytes")
+        check_frame("render_scale", self.render_scale, side * self.render_scale)
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 1), np.uint8)
         # Clean (blurred, noise-free) image of every cell, indexed by y * size + x.
         clean = np.zeros((self.size, self.size, side, side), np.float64)

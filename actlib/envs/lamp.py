@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 from actlib import checks
-from actlib.envs._base import BatchEnv, State, add_pixel_noise, upscale
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, check_frame, upscale
 
 SIDE = 32
 LIGHT_COLOURS = {
@@ -108,6 +108,7 @@ class Lamp(BatchEnv):
         self.hue_drift = checks.non_negative("hue_drift", hue_drift)
         self.noise_std = checks.non_negative("noise_std", noise_std)
         self.render_scale = checks.positive_int("render_scale", render_scale)
+        check_frame("render_scale", self.render_scale, SIDE * self.render_scale)
         self._light = np.array(LIGHT_COLOURS[self.n_colours], np.float32)
         self.observation_space = gym.spaces.Box(0, 255, (SIDE, SIDE, 3), np.uint8)
         self._front, self._transparency = self._layers()

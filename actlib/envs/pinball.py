@@ -62,6 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from actlib import checks
+from actlib.envs._base import check_frame
 from actlib.envs.options import BatchStep, OptionTransitions
 
 __all__ = ["PinballLayout", "parse_layout", "load_layout", "LAYOUTS", "physics_step", "step_reward", "capsule_free",
@@ -449,6 +450,7 @@ class PinballOptionConfig:
     max_action: float = 0.99
 
     def __post_init__(self):
+        checks.fields(self)
         for field in dataclasses.fields(self):
             if getattr(self, field.name) is not None:
                 checks.finite(field.name, getattr(self, field.name))
@@ -619,6 +621,7 @@ class Pinball(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         self.layout = load_layout(layout)
         self.obs_size = checks.positive_int("obs_size", obs_size)
+        check_frame("obs_size", self.obs_size, self.obs_size, channels=1)
         self.noise_std = checks.non_negative("noise_std", noise_std)
         self.ball_min_px = checks.non_negative("ball_min_px", ball_min_px)
         self.goal = _check_goal(goal) if goal is not None else tuple(self.layout.target)
@@ -639,6 +642,7 @@ class Pinball(gym.Env):
             raise ValueError(f"gamma must lie in (0, 1]; got {gamma}")
         self.gamma = float(gamma)
         self.render_mode, self.render_size = render_mode, checks.positive_int("render_size", render_size)
+        check_frame("render_size", self.render_size, self.render_size)
         self.action_space = gym.spaces.Box(-MAX_ACTION, MAX_ACTION, (2,), np.float32)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (self.obs_size, self.obs_size), np.float32)
         self._state: np.ndarray | None = None
@@ -811,6 +815,10 @@ def _collect(n: int, seed: int, *, layout, episode_length: int, n_envs: int, obs
     lay, cfg = env.layout, options
     length = checks.positive_int("episode_length", episode_length)
     m = min(checks.positive_int("n_envs", n_envs), -(-n // length))
+    # per row: obs and next_obs (float32 [obs_size, obs_size]) and the rest (under 128 bytes), held
+    # three times (the rows, their concatenation, the episode-major copy)
+    checks.allocation(f"n_options_executed={n} with obs_size={obs_size}", 3 * n * (8 * obs_size**2 + 128),
+                      what="the collected rows, about 3 * (8 * obs_size**2 + 128) bytes each")
     rng = np.random.default_rng(seed)
 
     def render(s):

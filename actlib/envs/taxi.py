@@ -64,7 +64,7 @@ import gymnasium as gym
 import numpy as np
 
 from actlib import checks
-from actlib.envs._base import BatchEnv, State, add_pixel_noise, merge
+from actlib.envs._base import BatchEnv, State, add_pixel_noise, check_frame, merge
 
 SIZE = 5
 DEPOTS = np.array([[0, 0], [4, 0], [0, 4], [3, 4]], dtype=np.int64)  # (x, y) of R, G, Y, B
@@ -226,6 +226,11 @@ class Taxi(BatchEnv):
         self.terminate_on_delivery = bool(terminate_on_delivery)
         self.render_cell_px = checks.positive_int("render_cell_px", render_cell_px)
         side = SIZE * self.cell_px + 2 * self.border_px
+        check_frame("render_cell_px", self.render_cell_px, (SIZE + 1) * self.render_cell_px)
+        # every state's image [states, side, side, 3], as float32 and uint8 with the renderer's copies
+        checks.allocation(f"cell_px={self.cell_px} with border_px={self.border_px}",
+                          14 * 25 * self._n_where * 4 * side**2 * 3,
+                          what="Taxi's table of state images, about 14 bytes per pixel channel of each state")
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._table = self._render_table()
         self._table_uint8 = add_pixel_noise(None, self._table, 0.0)

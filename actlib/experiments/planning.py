@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from actlib import checks
 from actlib.config import Mode, by_mode, check_mode
 
 __all__ = ["PLANNERS", "TAXI_DBN_MASK", "PlanningConfig", "make_planning_config", "encode_in_chunks",
@@ -107,6 +108,7 @@ class PlanningConfig:
     data_seed: int = 0
 
     def __post_init__(self):
+        checks.fields(self)
         if not self.seeds:
             raise ValueError("a planning run needs at least one seed")
         for name in ("n_train", "n_eval_trajectories", "episode_length", "nmse_horizon",

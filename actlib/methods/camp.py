@@ -100,7 +100,8 @@ class CAMPConfig:
     lambda_kappa: float = 1.0
 
     def __post_init__(self):
-        check_config_numbers(self, sizes=('latent_dim', 'encoder_hidden', 'cnn_channels', 'cnn_strides', 'model_hidden'))
+        check_config_numbers(self, sizes=('latent_dim', 'encoder_hidden', 'cnn_channels', 'cnn_strides', 'model_hidden'),
+                             widths=('latent_dim', 'encoder_hidden', 'cnn_channels', 'model_hidden'))
         checks.positive_int("latent_dim", self.latent_dim)
         checks.positive_int("n_options", self.n_options)
         checks.positive("noise_std", self.noise_std)  # the grounding critic's bandwidth

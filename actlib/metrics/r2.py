@@ -268,7 +268,8 @@ def corrected_r2(R, s=None, *, baseline=None, eps: float = 1e-6, **regressor_kwa
     factor's diagonal entry is not meaningful.)
 
     Args:
-        R: R² matrix ``[K_z, K_s]`` (finite).
+        R: R² matrix ``[K_z, K_s]``: finite, every entry at most 1 (up to 1e-9 of rounding;
+            unclipped negative entries are valid).
         s: ground-truth factors ``[N, K_s]``, used only when ``baseline`` is None.
         baseline: ``b`` of shape ``[K_s]`` with values in [0, 1].
         eps: threshold on ``1 - b_j`` below which a column is zeroed.
@@ -278,6 +279,7 @@ def corrected_r2(R, s=None, *, baseline=None, eps: float = 1e-6, **regressor_kwa
         ``float64`` array ``[K_z, K_s]`` with values in [0, 1] when ``R`` is in [0, 1].
     """
     r = checks.matrix("R", R)
+    checks.at_most_one("R", r)
     if (baseline is None) == (s is None):
         raise ValueError("corrected_r2 needs exactly one of s (to compute baselines) or baseline=")
     if baseline is None:

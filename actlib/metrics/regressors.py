@@ -73,6 +73,7 @@ class RegressorSettings:
     knn_neighbors: int = 10
 
     def __post_init__(self) -> None:
+        checks.fields(self)
         if self.regressor not in REGRESSORS:
             raise ValueError(f"unknown regressor {self.regressor!r}: expected one of {REGRESSORS}")
         if self.activation not in _ACTIVATIONS:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from actlib import checks
 from actlib.experiments.forward.bayes_dbn import EdgePosterior, LinearDBN, random_linear_dbn, shd
 
 __all__ = ["AGENTS", "ActiveConfig", "candidate_starts", "run_agent", "run_active"]
@@ -53,6 +54,7 @@ class ActiveConfig:
     tau: float = 1.0
 
     def __post_init__(self):
+        checks.fields(self)
         if not self.steps >= 1:
             raise ValueError(f"steps must be >= 1; got {self.steps}")
         if not self.clamp > 0:

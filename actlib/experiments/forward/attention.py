@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.envs.toy_dbn import get_domain
 from actlib.experiments.forward.modular import sample
 from actlib.train import fit
@@ -70,6 +71,9 @@ class AttentionConfig:
     steps: int = 1500
     batch_size: int = 128
     learning_rate: float = 3e-3
+
+    def __post_init__(self):
+        checks.fields(self)
 
 
 def _dense(key, n_in, n_out):

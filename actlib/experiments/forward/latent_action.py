@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.train import fit
 
 __all__ = ["MODELS", "LatentActionConfig", "sample", "control_alignment", "code_action_accuracy",
@@ -64,6 +65,7 @@ class LatentActionConfig:
     sparsity: float = 0.05
 
     def __post_init__(self):
+        checks.fields(self)
         if not 0 <= self.p_corr <= 1:
             raise ValueError(f"p_corr must lie in [0, 1]; got {self.p_corr}")
         if self.kappa < 0:

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from actlib import checks
 from actlib.envs.toy_dbn import DBNDomain, get_domain, mean_next_state
 from actlib.nn.energy import StackedMLP
 from actlib.train import fit
@@ -60,6 +61,9 @@ class ModularConfig:
     learning_rate: float = 3e-3
     new_weight: float = 1.0
     new_gain: float = 1.0
+
+    def __post_init__(self):
+        checks.fields(self)
 
 
 def extended_domain(config: ModularConfig = ModularConfig()) -> DBNDomain:
