@@ -259,5 +259,6 @@ def test_markov_verdict_reads_each_setting_against_the_reference():
                        {"seed": 0, "diag": 0.55}, {"seed": 1, "diag": 0.60}]}}}})
     text = report.markov_verdict(records, "grid2d")
     assert "averages a diag of 0.960" in text and "unbounded moves it to 0.575, by -0.385 (outside" in text
-    assert "no_smooth is not yet run" in text and "a single setting closes at least half" in text
+    assert "no_smooth is not yet run" in text
+    assert "unbounded goes furthest, 88% of the way to the thesis's Markov, so this one change carries" in text
     assert "cannot be read yet" in report.markov_verdict({}, "taxi")

@@ -271,13 +271,15 @@ def markov_verdict(records: Records, domain: str) -> str:
     if not moves:
         return text
     text += "; " + "; ".join(moves)
-    stored = [diag_by_seed(records, name, "markov") for name, rung in _ladder.ladder().items()
-              if rung.rung == "g" and rung.domain == domain]
-    lowest = min((float(np.mean(list(v.values()))) for v in stored if v), default=None)
-    if lowest is not None and base > thesis:
-        reaches = lowest <= thesis + (base - thesis) / 2
-        text += (f"; {'a' if reaches else 'no'} single setting closes at least half of the distance to the thesis's "
-                 "Markov" + ("" if reaches else ", so our Markov's strength is not one of these settings"))
+    stored = {rung.variant: diag_by_seed(records, name, "markov") for name, rung in _ladder.ladder().items()
+              if rung.rung == "g" and rung.domain == domain}
+    means = {variant: float(np.mean(list(v.values()))) for variant, v in stored.items() if v}
+    if means and base > thesis:
+        closest = min(means, key=means.get)
+        share = (base - means[closest]) / (base - thesis)
+        text += (f"; {closest} goes furthest, {share:.0%} of the way to the thesis's Markov, so "
+                 + ("this one change carries at least half of the difference" if share >= 0.5 else
+                    "no single change of these carries half of the difference"))
     return text
 
 
