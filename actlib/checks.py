@@ -14,6 +14,7 @@ Rules shared by all of them:
   integers, and floats are never truncated (``3.0`` is refused where an integer is expected).
 * **Real numbers** are ``int`` / ``float`` / NumPy integer or floating scalars or 0-d real arrays;
   ``bool``, text and complex numbers are refused, and so are NaN and Inf.
+* **Flags** are ``bool`` or ``np.bool_`` (:func:`flag`); ``1`` and truthy strings (``'no'``) are refused.
 * **Arrays** of numbers are converted to ``float64`` (:func:`as_float`) or ``int64``
   (:func:`as_index`); text, complex, object and (for indices) float or bool arrays are refused,
   not cast.
@@ -22,9 +23,9 @@ Rules shared by all of them:
 
 The functions, by kind of argument:
 
-* scalars: :func:`is_int`, :func:`is_real`, :func:`is_flag`, :func:`integer`,
-  :func:`positive_int`, :func:`index`, :func:`real`, :func:`positive`, :func:`non_negative`,
-  :func:`probability`, :func:`one_of`;
+* scalars: :func:`is_int`, :func:`is_real`, :func:`is_flag`, :func:`flag`, :func:`integer`,
+  :func:`positive_int`, :func:`seed`, :func:`index`, :func:`real`, :func:`positive`,
+  :func:`non_negative`, :func:`probability`, :func:`one_of`;
 * configs: :func:`fields` checks each field of a dataclass against its annotation;
 * arrays: :func:`as_float`, :func:`check_finite`, :func:`finite`, :func:`as_index`,
   :func:`vector`, :func:`matrix`, :func:`samples`, :func:`at_most_one`, :func:`same_n`,
@@ -56,6 +57,7 @@ __all__ = [
     "check_finite",
     "fields",
     "finite",
+    "flag",
     "index",
     "integer",
     "is_flag",
@@ -72,6 +74,7 @@ __all__ = [
     "real",
     "same_n",
     "samples",
+    "seed",
     "vector",
 ]
 
@@ -138,6 +141,19 @@ def positive_int(name: str, value: Any, minimum: int = 1) -> int:
             ``"k must be an integer >= 2; got 1"``.
     """
     return integer(name, value, minimum=minimum)
+
+
+def seed(name: str, value: Any, *, maximum: int | None = None) -> int:
+    """``value`` as a Python ``int``, checked to be a seed: an integer ``>= 0`` (and ``<= maximum``).
+
+    Gymnasium, NumPy and scikit-learn take non-negative integer seeds; ``maximum`` is the largest
+    one a library accepts (scikit-learn's ``random_state``: ``2**32 - 1``).
+
+    Raises:
+        TypeError: not an integer (a float, a bool, text): ``"seed must be an integer >= 0; got 1.5"``.
+        ValueError: a negative integer, or one above ``maximum``.
+    """
+    return integer(name, value, minimum=0, maximum=maximum, wrong_type=TypeError)
 
 
 def index(name: str, value: Any, n: int, *, note: str = "") -> int:
@@ -221,6 +237,17 @@ def is_flag(value: Any) -> bool:
     return isinstance(value, bool | np.bool_)
 
 
+def flag(name: str, value: Any) -> bool:
+    """``value`` as a Python ``bool``, checked to be a truth value (see :func:`is_flag`).
+
+    Raises:
+        ValueError: ``"terminate_at_goal must be True or False; got 'no'"``.
+    """
+    if not is_flag(value):
+        raise ValueError(f"{name} must be True or False; got {_shown(value)}")
+    return bool(value)
+
+
 #: The kinds of scalar a dataclass field annotation names, and the test a value must pass.
 _KINDS = {"int": (is_int, "an integer (not a bool)"), "float": (is_real, "a real number (not a bool)"),
           "bool": (is_flag, "True or False")}
@@ -286,23 +313,28 @@ def one_of(name: str, value: Any, choices: Collection[Any]) -> Any:
 
 
 def as_float(name: str, x: Any) -> np.ndarray:
-    """``x`` as a real ``float64`` array (text, complex and non-numeric objects refused; NaN/Inf kept).
+    """``x`` as a real ``float64`` array (text, complex, object and non-numeric arrays refused; NaN/Inf kept).
 
     Raises:
-        ValueError: ``"z must be a numeric array; got str 'abc'"``.
+        ValueError: ``"z must be a numeric array; got str 'abc'"`` or ``"z must be a numeric
+            array; got dtype object"``.
     """
     if isinstance(x, str | bytes):
         raise ValueError(f"{name} must be a numeric array; got {type(x).__name__} {x[:20]!r}")
     try:
-        complex_ = np.iscomplexobj(x)
-        a = None if complex_ else np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as err:  # a ragged sequence
         raise ValueError(
             f"{name} must be a numeric array; got {type(x).__name__} that cannot be converted"
         ) from err
-    if a is None:
-        raise ValueError(f"{name} must be a real-valued numeric array; got complex dtype {np.asarray(x).dtype}")
-    return a
+    if a.dtype.kind == "c":
+        raise ValueError(f"{name} must be a real-valued numeric array; got complex dtype {a.dtype}")
+    if a.dtype.kind in "OUSMm":  # objects, text, dates: never cast to numbers
+        raise ValueError(f"{name} must be a numeric array; got dtype {a.dtype}")
+    try:
+        return a.astype(np.float64, copy=False)
+    except (TypeError, ValueError) as err:  # a structured dtype
+        raise ValueError(f"{name} must be a numeric array; got dtype {a.dtype}") from err
 
 
 def check_finite(name: str, a: np.ndarray) -> None:

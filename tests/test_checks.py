@@ -143,6 +143,33 @@ def test_one_of():
         checks.one_of("loop", ["scan"], {"scan", "python"})
 
 
+@pytest.mark.parametrize("value", [True, False, np.bool_(True), np.bool_(False)])
+def test_flag_accepts_bools_as_python_bools(value):
+    out = checks.flag("clip", value)
+    assert out is bool(value)
+
+
+@pytest.mark.parametrize("value", ["no", "false", "", 1, 0, 1.0, None, np.array([True])])
+def test_flag_refuses_what_is_only_truthy(value):
+    with pytest.raises(ValueError, match="^clip must be True or False; got "):
+        checks.flag("clip", value)
+
+
+@pytest.mark.parametrize("value", [0, 7, np.int64(3), np.uint32(2**32 - 1)])
+def test_seed_accepts_non_negative_integers(value):
+    assert checks.seed("seed", value) == int(value) and type(checks.seed("seed", value)) is int
+
+
+def test_seed_refuses_non_integers_with_type_error_and_negatives_with_value_error():
+    for value in (1.5, 0.0, "0", True, None):
+        with pytest.raises(TypeError, match=r"^seed must be an integer >= 0; got "):
+            checks.seed("seed", value)
+    with pytest.raises(ValueError, match=r"^seed must be an integer >= 0; got -1$"):
+        checks.seed("seed", -1)
+    with pytest.raises(ValueError, match=r"^seed must be an integer in \[0, 4294967295\]; got 4294967296$"):
+        checks.seed("seed", 2**32, maximum=2**32 - 1)
+
+
 # -- arrays ------------------------------------------------------------------------------------
 
 
@@ -171,6 +198,15 @@ def test_finite_locates_nan_and_inf():
 def test_as_float_refuses_non_numbers(bad):
     with pytest.raises(ValueError, match="^z must be a "):
         checks.finite("z", bad)
+
+
+@pytest.mark.parametrize("bad", [np.array([1.0, 2.0], dtype=object), np.array(["1.5", "2"]), ["1.5", "2"],
+                                 np.array(["2020-01-01"], dtype="datetime64[D]")])
+def test_as_float_refuses_object_and_text_arrays_even_when_their_items_are_numbers(bad):
+    with pytest.raises(ValueError, match="^z must be a numeric array; got dtype "):
+        checks.as_float("z", bad)
+    with pytest.raises(ValueError, match="^R must be a numeric array"):
+        checks.matrix("R", np.asarray(bad).reshape(1, -1))
 
 
 def test_as_index():
