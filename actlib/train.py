@@ -77,9 +77,11 @@ def _nbytes(tree) -> int:
 
 
 def _dataset_size(data) -> int:
-    leaves = jax.tree_util.tree_leaves(data)
-    if not leaves:
+    """``N`` of ``data``, whose leaves must be numeric arrays (float ones finite) sharing it."""
+    paths = jax.tree_util.tree_flatten_with_path(data)[0]
+    if not paths:
         raise ValueError("data has no arrays: expected a pytree (dict, Transitions...) of [N, ...] arrays")
+    leaves = [leaf for _, leaf in paths]
     sizes = {np.shape(leaf)[0] if np.ndim(leaf) else None for leaf in leaves}
     if None in sizes or len(sizes) != 1:
         shapes = [np.shape(leaf) for leaf in leaves]
@@ -87,6 +89,15 @@ def _dataset_size(data) -> int:
     (n,) = sizes
     if n == 0:
         raise ValueError("data is empty (N = 0)")
+    for path, leaf in paths:
+        name = f"data{jax.tree_util.keystr(path)}"
+        dtype = leaf.dtype if hasattr(leaf, "dtype") else np.asarray(leaf).dtype
+        if not (jnp.issubdtype(dtype, jnp.number) or jnp.issubdtype(dtype, jnp.bool_)):
+            raise TypeError(f"{name} must be a numeric array (bool, integer or float); got dtype {dtype}")
+        if jnp.issubdtype(dtype, jnp.inexact):
+            finite = jnp.isfinite(leaf).all() if isinstance(leaf, jax.Array) else np.isfinite(leaf).all()
+            if not finite:
+                checks.check_finite(name, np.asarray(leaf))
     return int(n)
 
 
@@ -269,7 +280,9 @@ def fit(
         A :class:`FitResult` with the trained parameters and per-step loss history.
 
     Raises:
-        ValueError / TypeError: invalid sizes, seeds or data, before any compilation, or
+        ValueError / TypeError: invalid sizes, seeds or data (a leaf that is not a numeric array,
+            NaN/Inf in a float one: ``"data['x'] must be finite; found 1 NaN/Inf value(s), ..."``),
+            before any compilation, or
             parameters that with their optimiser state and gradients would take more than
             :func:`actlib.checks.max_bytes` (their shapes traced, nothing allocated).
         TrainingDivergedError: the loss became NaN/Inf; the message names the first bad step and seed.

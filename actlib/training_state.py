@@ -40,6 +40,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from actlib import checks
 from actlib._io import atomic_write_bytes, cache_root, npz_bytes
 
 __all__ = ["TrainingState", "SavedProgress", "training_state_dir"]
@@ -87,19 +88,25 @@ class TrainingState:
         path: the ``.npz`` file (created on the first save; its folder too).
         tag: what the caller's training is (a string, e.g. ``"acf-taxi-<config hash>"``): ``fit``
             cannot tell two loss functions apart, so a file saved under another tag is never resumed.
-        save_every_s: seconds of training between two saves (the final chunk is always saved).
+        save_every_s: seconds of training between two saves (the final chunk is always saved), a
+            finite number >= 0.
+
+    Raises:
+        TypeError: ``path`` is not a ``str`` or ``os.PathLike``.
+        ValueError: ``path`` does not end in ``.npz``, ``tag`` is not a non-empty string, or
+            ``save_every_s`` is not a finite number >= 0 (``True``, NaN and text are refused).
     """
 
     def __init__(self, path: str | os.PathLike, *, tag: str, save_every_s: float = 120.0):
         if not isinstance(tag, str) or not tag:
             raise ValueError(f"tag must be a non-empty string naming the training; got {tag!r}")
-        if not (isinstance(save_every_s, int | float) and save_every_s >= 0):
-            raise ValueError(f"save_every_s must be a non-negative number; got {save_every_s!r}")
+        self.save_every_s = checks.non_negative("save_every_s", save_every_s)
+        if not isinstance(path, str | os.PathLike):
+            raise TypeError(f"path must be a str or os.PathLike naming an .npz file; got {type(path).__name__} {path!r}")
         self.path = Path(path)
         if self.path.suffix != ".npz":
-            raise ValueError(f"a training state is an .npz file; got {str(self.path)!r}")
+            raise ValueError(f"path must name an .npz file (a training state); got {str(self.path)!r}")
         self.tag = tag
-        self.save_every_s = float(save_every_s)
         self._last_save = time.monotonic()
 
     def __repr__(self) -> str:

@@ -343,7 +343,7 @@ def test_tiny_fit_on_grid2d_lowers_the_loss(name, grid2d):
     (MarkovConfig, dict(n_factors=0, n_actions=5), "n_factors"),
     (MarkovConfig, dict(n_factors=2, n_actions=1), "at least 2 actions"),
     (MarkovConfig, dict(n_factors=2, n_actions=5, lambda_inv=0, lambda_ratio=0, lambda_smooth=0), "weights"),
-    (MarkovConfig, dict(n_factors=2, n_actions=5, lambda_ratio=-1), "weights"),
+    (MarkovConfig, dict(n_factors=2, n_actions=5, lambda_ratio=-1), "lambda_ratio"),
     (MarkovConfig, dict(n_factors=2, n_actions=5, smooth_threshold=-0.5), "smooth_threshold"),
     (DMSConfig, dict(n_factors=0, n_actions=5), "n_factors"),
     (DMSConfig, dict(n_factors=2, n_actions=0), "n_actions"),

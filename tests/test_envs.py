@@ -419,3 +419,45 @@ def test_register_refuses_bad_input_naming_it(monkeypatch):
 
     with pytest.raises(ValueError, match="factor_names and action_names"):
         envs.register("silent", Silent)
+
+
+@pytest.mark.parametrize("cls_name, flag", [("Taxi", "terminate_on_delivery"), ("FourRooms", "terminate_at_goal"),
+                                            ("DoorKey", "exploring_starts"), ("DoorKey", "reclosable_door"),
+                                            ("DoorKey", "terminate_at_goal")])
+def test_flags_must_be_bools_not_truthy_strings(cls_name, flag):
+    """``Taxi(terminate_on_delivery='no')`` terminated on delivery: ``bool('no')`` is True."""
+    import actlib.envs as E
+
+    cls = getattr(E, cls_name)
+    for bad in ("no", "false", 1, None):
+        with pytest.raises(ValueError, match=rf"^{flag} must be True or False; got "):
+            cls(**{flag: bad})
+    assert getattr(cls(**{flag: np.bool_(False)}), flag) is False
+
+
+def test_lamp_refuses_a_float_number_of_colours():
+    from actlib.envs import Lamp
+
+    with pytest.raises(ValueError, match=r"^n_colours must be one of \[2, 3, 4\]; got 3.0"):
+        Lamp(n_colours=3.0)
+    assert Lamp(n_colours=np.int64(4)).n_colours == 4
+
+
+@pytest.mark.parametrize("name", ENV_NAMES)
+def test_reset_refuses_bad_seeds_naming_seed(name):
+    """Gymnasium's own "Seed must be a python integer" named no argument of ours."""
+    env = make(name)
+    for bad in (1.5, "0", True):
+        with pytest.raises(TypeError, match=r"^seed must be an integer >= 0; got "):
+            env.reset(seed=bad)
+    with pytest.raises(ValueError, match=r"^seed must be an integer >= 0; got -1$"):
+        env.reset(seed=-1)
+    first, _ = env.reset(seed=np.int64(3))
+    again, _ = env.reset(seed=3)
+    assert np.array_equal(first, again)
+
+
+def test_collect_names_the_policy_whose_actions_are_wrong():
+    for policy in (lambda rng, s: np.full(len(s), 7), lambda rng, s: np.zeros(len(s))):
+        with pytest.raises(ValueError, match=r"^the actions returned by policy\(rng, states\) must "):
+            collect("grid2d", 10, seed=0, policy=policy)

@@ -425,6 +425,16 @@ _S = _uniform(n=40, k=2)
         (lambda: M.r2_matrix("abc", _S), r"numeric array"),
         (lambda: M.r2_matrix(_S.astype(complex), _S), r"real-valued.*complex"),
         (lambda: M.modularity(np.eye(2, dtype=complex)), r"real-valued.*complex"),
+        (lambda: M.r2_matrix(_S.astype(object), _S), r"^z must be a numeric array; got dtype object"),
+        (lambda: M.compactness(np.eye(2).astype(object)), r"^importance must be a numeric array; got dtype object"),
+        (lambda: M.corrected_r2(np.eye(2), baseline=[0.1, 0.2], eps=-1.0), r"^eps must be a finite number >= 0"),
+        (lambda: M.corrected_r2(np.eye(2), baseline=[0.1, 0.2], eps=np.nan), r"^eps must be a finite number >= 0"),
+        (lambda: M.factorization_scores(np.eye(2), align="no"), r"^align must be True or False; got 'no'"),
+        (lambda: M.axis_leak(_S, _S + 1, _S, _S + 1, atol=-1.0), r"^atol must be a finite number >= 0"),
+        (lambda: M.axis_leak(_S, _S + 1, _S, _S + 1, atol=np.nan), r"^atol must be a finite number >= 0"),
+        (lambda: M.nmse(_S, _S + 0.1, per_column="yes"), r"^per_column must be True or False; got 'yes'"),
+        (lambda: M.mi_matrix(_S, _S, seed=-1), r"^seed must be an integer in \[0, 4294967295\]; got -1"),
+        (lambda: M.mi_matrix(_S, _S, seed=2**32), r"^seed must be an integer in \[0, 4294967295\]"),
     ],
 )
 def test_bad_inputs_raise_informative_value_error(call, match):
@@ -447,3 +457,11 @@ def test_seed_spread_uses_an_interval_only_from_three_seeds():
     assert one[0] == 0.3 and np.isnan(one[1]) and one[2] == "one seed"
     with pytest.raises(ValueError, match="x"):
         seed_spread([])
+
+
+def test_mi_matrix_refuses_a_seed_that_is_not_an_integer_naming_seed():
+    """scikit-learn's "The 'random_state' parameter of mutual_info_regression ..." named no argument of ours."""
+    for bad in (1.5, True, "0"):
+        with pytest.raises(TypeError, match=r"^seed must be an integer in \[0, 4294967295\]; got "):
+            M.mi_matrix(_S, _S, seed=bad)
+    assert np.array_equal(M.mi_matrix(_S, _S, seed=np.int64(1)), M.mi_matrix(_S, _S, seed=1))

@@ -242,6 +242,39 @@ def test_method_configs_take_numpy_scalars_as_the_numbers_they_hold(cls, data):
     assert getattr(cls(**{**required, field: kind(value)}), field) == pytest.approx(value, rel=1e-6)
 
 
+def _names(message: str, name: str) -> bool:
+    """Whether ``message`` names ``name`` as a whole word (as tools/reliability_probes.py reads it)."""
+    import re
+
+    return re.search(rf"(?<![A-Za-z0-9_]){re.escape(name)}(?![A-Za-z0-9_])", message) is not None
+
+
+def _loss_weights(cls):
+    return [f.name for f in dataclasses.fields(cls) if f.name.startswith("lambda_")]
+
+
+@pytest.mark.parametrize("cls", [c for c in CONFIGS if _loss_weights(c)], ids=lambda c: c.__name__)
+def test_method_configs_name_the_negative_loss_weight_and_refuse_all_zero(cls):
+    """``ACFConfig(lambda_fwd=-1)`` named no field ("loss weights must be >= 0 ...; got (1.0, -1.0, ...)")."""
+    required = CONFIGS[cls]
+    for field in _loss_weights(cls):
+        with pytest.raises(ValueError) as info:
+            cls(**{**required, field: -1.0})
+        assert _names(str(info.value), field), str(info.value)
+    if cls in (ACFConfig, MarkovConfig, NMSACFConfig):  # their losses are sums of the weighted terms only
+        with pytest.raises(ValueError, match=rf"^{cls.__name__}'s loss weights \(.*\) must not all be 0"):
+            cls(**{**required, **dict.fromkeys(_loss_weights(cls), 0.0)})
+
+
+@pytest.mark.parametrize("cls", [c for c in CONFIGS if "encoder" in {f.name for f in dataclasses.fields(c)}],
+                         ids=lambda c: c.__name__)
+def test_method_configs_refuse_an_unknown_encoder_in_the_config(cls):
+    """``ACFConfig(encoder='transformer')`` was accepted, and refused only by ``.init()``."""
+    with pytest.raises(ValueError) as info:
+        cls(**{**CONFIGS[cls], "encoder": "transformer"})
+    assert _names(str(info.value), "encoder"), str(info.value)
+
+
 def _width_fields(cls, required):
     """The layer-width fields of a config: ``*_hidden`` sequences, ``*_width`` and ``*_channels``."""
     return [f.name for f in dataclasses.fields(cls) if f.name.endswith(("hidden", "width", "channels"))

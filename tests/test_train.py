@@ -156,3 +156,27 @@ def test_bad_data_is_rejected():
         fit(_loss, _init, {"x": _X, "y": _X[:10]}, steps=1, batch_size=4, progress=False)
     with pytest.raises(ValueError, match="no arrays"):
         fit(_loss, _init, {}, steps=1, batch_size=4, progress=False)
+
+
+def test_data_that_is_not_numeric_is_a_type_error_naming_the_leaf():
+    """Object arrays reached JAX's staging ("Error interpreting argument to stage as a JAX value")."""
+    for bad in (_DATA["y"].astype(object), np.array(["a"] * len(_X))):
+        with pytest.raises(TypeError, match=r"^data\['y'\] must be a numeric array \(bool, integer or float\); got dtype"):
+            fit(_loss, _init, {"x": _X, "y": bad}, steps=1, batch_size=4, progress=False)
+
+
+@pytest.mark.parametrize("spoil", [np.nan, np.inf])
+def test_nan_or_inf_in_float_data_is_refused_naming_the_leaf_and_the_index(spoil):
+    """A NaN in x trained to finite parameters and a finite loss history, silently (the NaN row was
+    simply never sampled, or its gradient was masked by tanh)."""
+    x = _X.copy()
+    x[7, 1] = spoil
+    with pytest.raises(ValueError, match=r"^data\['x'\] must be finite; found 1 NaN/Inf value\(s\), first at index \(7, 1\)$"):
+        fit(_loss, _init, {"x": x, "y": _DATA["y"]}, steps=1, batch_size=4, progress=False)
+    with pytest.raises(ValueError, match=r"^data\['x'\] must be finite"):
+        fit(_loss, _init, {"x": jnp.asarray(x), "y": _DATA["y"]}, steps=1, batch_size=4, progress=False)
+
+
+def test_integer_and_bool_data_are_accepted():
+    data = {"x": _X, "y": _DATA["y"], "label": np.arange(len(_X)), "mask": np.ones(len(_X), bool)}
+    assert fit(_loss, _init, data, steps=2, batch_size=4, progress=False).losses.shape == (2,)

@@ -3,6 +3,7 @@ ends exactly where an uninterrupted run ends; files of another training or damag
 
 import io
 import json
+import math
 import tracemalloc
 import zipfile
 
@@ -134,14 +135,27 @@ def test_the_file_holds_plain_arrays_and_remove_deletes_it(tmp_path):
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"path": "run.json", "tag": "mlp"}, "an .npz file"),
+    ({"path": "run.json", "tag": "mlp"}, r"^path must name an \.npz file"),
     ({"path": "run.npz", "tag": ""}, "non-empty string"),
-    ({"path": "run.npz", "tag": "mlp", "save_every_s": -1}, "non-negative"),
+    ({"path": "run.npz", "tag": "mlp", "save_every_s": -1}, r"^save_every_s must be a finite number >= 0"),
+    ({"path": "run.npz", "tag": "mlp", "save_every_s": True}, r"^save_every_s must be a finite number >= 0"),
+    ({"path": "run.npz", "tag": "mlp", "save_every_s": math.nan}, r"^save_every_s must be"),
+    ({"path": "run.npz", "tag": "mlp", "save_every_s": "60"}, r"^save_every_s must be"),
 ])
 def test_bad_arguments_are_refused(kwargs, message):
     path = kwargs.pop("path")
     with pytest.raises(ValueError, match=message):
         TrainingState(path, **kwargs)
+
+
+@pytest.mark.parametrize("path", [5, None, ["run.npz"]])
+def test_a_path_that_is_not_a_path_is_a_type_error_naming_path(path):
+    with pytest.raises(TypeError, match=r"^path must be a str or os\.PathLike"):
+        TrainingState(path, tag="mlp")
+
+
+def test_save_every_s_takes_numpy_scalars():
+    assert TrainingState("run.npz", tag="mlp", save_every_s=np.float32(30)).save_every_s == 30.0
 
 
 def test_fit_refuses_a_state_of_the_wrong_type(tmp_path):

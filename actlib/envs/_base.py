@@ -128,7 +128,13 @@ class BatchEnv(gym.Env):
         return info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        """Start an episode; ``seed`` (an integer >= 0) reseeds the environment's generator.
+
+        Raises:
+            TypeError / ValueError: ``seed`` is not None nor an integer >= 0 (a float, a bool,
+                a negative number).
+        """
+        super().reset(seed=None if seed is None else checks.seed("seed", seed))
         self._st = self.batch_reset(self.np_random, 1)
         self._t = 0
         return self.batch_observe(self.np_random, self._st)[0], self._info()

@@ -377,7 +377,13 @@ class AntmazeOptionEnv(gym.Env):
         return info
 
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
-        super().reset(seed=seed)
+        """Start an episode (``options``: ``"xy"``, ``"goal"``); ``seed`` (an integer >= 0)
+        reseeds the environment's generator.
+
+        Raises:
+            TypeError / ValueError: ``seed`` is not None nor an integer >= 0; an unknown option.
+        """
+        super().reset(seed=None if seed is None else checks.seed("seed", seed))
         options = dict(options or {})
         if set(options) - {"xy", "goal"}:
             raise ValueError(f"unknown reset options {sorted(set(options) - {'xy', 'goal'})}; expected 'xy', 'goal'")

@@ -36,7 +36,8 @@ def _policy_fn(policy: Policy, n_actions: int) -> Callable[[np.random.Generator,
         return lambda rng, states: rng.integers(0, n_actions, len(states))
     if callable(policy):
         def call(rng, states):
-            actions = checks.actions(np.asarray(policy(rng, states)), n_actions)
+            actions = checks.actions(np.asarray(policy(rng, states)), n_actions,
+                                     name="the actions returned by policy(rng, states)")
             if actions.shape != (len(states),):
                 raise ValueError(f"policy(rng, states) must return one action per state, int [{len(states)}]; got "
                                  f"shape {actions.shape}")

@@ -78,6 +78,11 @@ class DoorKey(BatchEnv):
             irreversible opening.
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_tile_size``: cell size of ``render()``.
+
+    Raises:
+        ValueError: an argument out of its range or of the wrong kind (the flags
+            ``exploring_starts``, ``terminate_at_goal`` and ``reclosable_door`` must be ``True`` or
+            ``False``, not truthy strings), or frames too large for memory.
     """
 
     factor_names = ("agent_x", "agent_y", "agent_dir", "has_key", "door_state", "door_x", "door_y")
@@ -93,13 +98,13 @@ class DoorKey(BatchEnv):
             raise ValueError(f"DoorKey needs size >= 5; got {size}")
         self.tile_size = checks.positive_int("tile_size", tile_size)
         self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
-        self.exploring_starts = bool(exploring_starts)
+        self.exploring_starts = checks.flag("exploring_starts", exploring_starts)
         probs = np.array([checks.probability("stage_probs", p) for p in stage_probs], np.float64)
         if probs.shape != (4,) or not np.isclose(probs.sum(), 1.0):
             raise ValueError(f"stage_probs must be 4 probabilities summing to 1; got {stage_probs}")
         self.stage_probs = probs
-        self.terminate_at_goal = bool(terminate_at_goal)
-        self.reclosable_door = bool(reclosable_door)
+        self.terminate_at_goal = checks.flag("terminate_at_goal", terminate_at_goal)
+        self.reclosable_door = checks.flag("reclosable_door", reclosable_door)
         side = self.size * self.tile_size
         check_frame(f"size={self.size} with tile_size", self.tile_size, side)
         check_frame(f"size={self.size} with render_tile_size", self.render_tile_size, self.size * self.render_tile_size)

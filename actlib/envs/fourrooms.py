@@ -51,6 +51,10 @@ class FourRooms(BatchEnv):
         terminate_at_goal: end the episode with reward 1 on reaching the goal (default True).
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_tile_size``: cell size of ``render()``.
+
+    Raises:
+        ValueError: an argument out of its range or of the wrong kind (``terminate_at_goal`` must
+            be ``True`` or ``False``, not a truthy string), or frames too large for memory.
     """
 
     factor_names = ("agent_x", "agent_y", "agent_dir")
@@ -61,7 +65,7 @@ class FourRooms(BatchEnv):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
         self.tile_size = checks.positive_int("tile_size", tile_size)
         self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
-        self.terminate_at_goal = bool(terminate_at_goal)
+        self.terminate_at_goal = checks.flag("terminate_at_goal", terminate_at_goal)
         side = GRID * self.tile_size
         check_frame("tile_size", self.tile_size, side)
         check_frame("render_tile_size", self.render_tile_size, GRID * self.render_tile_size)

@@ -92,6 +92,10 @@ class Lamp(BatchEnv):
         noise_std: pixel noise std on the [0, 1] scale (default 0).
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_scale``: upscaling of ``render()``.
+
+    Raises:
+        ValueError: an argument out of its range or of the wrong kind (``n_colours`` must be the
+            integer 2, 3 or 4: ``3.0`` is refused), or frames too large for memory.
     """
 
     factor_names = ("power", "colour")
@@ -101,7 +105,7 @@ class Lamp(BatchEnv):
                  noise_std: float = 0.0, max_steps: int = 100, render_mode: str | None = None,
                  render_scale: int = 8):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
-        if n_colours not in LIGHT_COLOURS:
+        if not checks.is_int(n_colours) or n_colours not in LIGHT_COLOURS:
             raise ValueError(f"n_colours must be one of {sorted(LIGHT_COLOURS)}; got {n_colours!r}")
         self.n_colours = int(n_colours)
         self.p_flip = checks.probability("p_flip", p_flip)

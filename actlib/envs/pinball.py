@@ -679,7 +679,13 @@ class Pinball(gym.Env):
 
     # -- Gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
-        super().reset(seed=seed)
+        """Start an episode (``options``: ``"state"``, ``"goal"``); ``seed`` (an integer >= 0)
+        reseeds the environment's generator.
+
+        Raises:
+            TypeError / ValueError: ``seed`` is not None nor an integer >= 0; an unknown option.
+        """
+        super().reset(seed=None if seed is None else checks.seed("seed", seed))
         options = dict(options or {})
         unknown = set(options) - {"state", "goal"}
         if unknown:

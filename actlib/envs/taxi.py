@@ -202,6 +202,10 @@ class Taxi(BatchEnv):
         terminate_on_delivery: end the episode when the passenger is delivered (default False).
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_cell_px``: cell size of ``render()``.
+
+    Raises:
+        ValueError: an argument out of its range or of the wrong kind (``terminate_on_delivery``
+            must be ``True`` or ``False``, not a truthy string), or frames too large for memory.
     """
 
     factor_names = ("taxi_x", "taxi_y", "passenger_x", "passenger_y", "riding", "goal")
@@ -223,7 +227,7 @@ class Taxi(BatchEnv):
         self.cell_px = checks.positive_int("cell_px", cell_px)
         self.border_px = checks.positive_int("border_px", border_px)
         self.noise_std = checks.non_negative("noise_std", noise_std)
-        self.terminate_on_delivery = bool(terminate_on_delivery)
+        self.terminate_on_delivery = checks.flag("terminate_on_delivery", terminate_on_delivery)
         self.render_cell_px = checks.positive_int("render_cell_px", render_cell_px)
         side = SIZE * self.cell_px + 2 * self.border_px
         check_frame("render_cell_px", self.render_cell_px, (SIZE + 1) * self.render_cell_px)

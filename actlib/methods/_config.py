@@ -59,3 +59,18 @@ def check_config_numbers(config, *, sizes: Iterable[str] = (), widths: Iterable[
         checks.allocation(f"{name}.{widest}={getattr(config, widest)!r}", TRAINING_BYTES_PER_PARAMETER * total,
                           what=f"at least {shown} parameters in the config's layers, each with a gradient and "
                                f"two AdamW moments: {TRAINING_BYTES_PER_PARAMETER} bytes")
+
+
+def check_loss_weights(config, names: Iterable[str]) -> None:
+    """Refuse a loss weight of ``config`` (the fields ``names``) that is not a finite number
+    ``>= 0``, naming the field, and weights that are all 0 (nothing would be trained).
+
+    Raises:
+        ValueError: ``"lambda_fwd must be a finite number >= 0; got -1.0"`` or
+            ``"ACFConfig's loss weights ('lambda_align', ...) must not all be 0; got (0.0, ...)"``.
+    """
+    names = tuple(names)
+    weights = tuple(checks.non_negative(name, getattr(config, name)) for name in names)
+    if sum(weights) == 0:
+        raise ValueError(f"{type(config).__name__}'s loss weights {names} must not all be 0; "
+                         f"got {tuple(getattr(config, name) for name in names)}")

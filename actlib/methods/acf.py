@@ -43,8 +43,9 @@ import optax
 
 from actlib import checks
 from actlib.methods._batch import noisy_latent_pair, other_indices, transition_init
-from actlib.methods._config import check_config_numbers
+from actlib.methods._config import check_config_numbers, check_loss_weights
 from actlib.nn import FactorEnergies, PolicyHead, make_encoder
+from actlib.nn.encoders import ENCODER_KINDS
 
 __all__ = ["ACFConfig", "ACF", "acf", "acf_losses", "ACFModel", "candidate_index", "observation_mean"]
 
@@ -65,6 +66,11 @@ class ACFConfig:
         encoder_hidden: MLP hidden widths of the encoder (the CNN's dense part for images).
         energy_width, context_hidden, next_hidden: sizes of each factor's energy network.
         policy_hidden: hidden widths of the policy head.
+
+    Raises:
+        ValueError: a field of the wrong kind or out of range, naming it: a loss weight below 0
+            (``"lambda_fwd must be a finite number >= 0; got -1.0"``) or all of them 0, an
+            ``encoder`` not in :data:`actlib.nn.ENCODER_KINDS`, a non-positive size.
     """
 
     n_factors: int
@@ -93,9 +99,8 @@ class ACFConfig:
         if self.n_negatives is not None:
             checks.positive_int("n_negatives", self.n_negatives, minimum=2)
         checks.non_negative("noise_std", self.noise_std)
-        weights = (self.lambda_align, self.lambda_fwd, self.lambda_inv, self.lambda_pi)
-        if any(w < 0 for w in weights) or sum(weights) == 0:
-            raise ValueError(f"loss weights must be >= 0 and not all 0; got {weights}")
+        check_loss_weights(self, ("lambda_align", "lambda_fwd", "lambda_inv", "lambda_pi"))
+        checks.one_of("encoder", self.encoder, ENCODER_KINDS)
 
 
 class ACFModel(nn.Module):

@@ -35,7 +35,6 @@ by putting ACF's factored energies under these losses.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -46,7 +45,7 @@ import optax
 
 from actlib import checks
 from actlib.methods._batch import batch_field, transition_init
-from actlib.methods._config import check_config_numbers
+from actlib.methods._config import check_config_numbers, check_loss_weights
 from actlib.nn import make_encoder
 from actlib.nn.encoders import ENCODER_KINDS
 
@@ -68,6 +67,11 @@ class MarkovConfig:
             gives a linear output layer, whose latent space has no preferred axes.
         inverse_hidden: hidden widths of the inverse model ``I``.
         discriminator_hidden: hidden widths of the ratio discriminator ``D``.
+
+    Raises:
+        ValueError: a field of the wrong kind or out of range, naming it: a loss weight below 0
+            (``"lambda_inv must be a finite number >= 0; got -1.0"``) or all of them 0, an
+            unknown ``encoder``, a non-positive size.
     """
 
     n_factors: int
@@ -87,9 +91,7 @@ class MarkovConfig:
         checks.positive_int("n_factors", self.n_factors)
         if checks.positive_int("n_actions", self.n_actions) < 2:
             raise ValueError(f"the inverse model needs at least 2 actions; got n_actions={self.n_actions}")
-        weights = (self.lambda_inv, self.lambda_ratio, self.lambda_smooth)
-        if any(not math.isfinite(w) or w < 0 for w in weights) or sum(weights) == 0:
-            raise ValueError(f"loss weights must be finite, >= 0 and not all 0; got {weights}")
+        check_loss_weights(self, ("lambda_inv", "lambda_ratio", "lambda_smooth"))
         checks.non_negative("smooth_threshold", self.smooth_threshold)
         checks.one_of("encoder", self.encoder, ENCODER_KINDS)
 

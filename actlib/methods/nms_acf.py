@@ -61,7 +61,7 @@ import optax
 
 from actlib import checks
 from actlib.methods._batch import batch_field, noisy_latent_pair
-from actlib.methods._config import check_config_numbers
+from actlib.methods._config import check_config_numbers, check_loss_weights
 from actlib.methods.acf import candidate_index
 from actlib.methods.nash_acf import SparsitySignals
 from actlib.nn import FactorEnergies, make_encoder
@@ -88,6 +88,11 @@ class NMSACFConfig:
             (None: the whole batch).
         lambda_fwd, lambda_inv, lambda_decoder, lambda_subgoal: loss weights.
         encoder_hidden, energy_width, context_hidden, next_hidden, decoder_hidden: network sizes.
+
+    Raises:
+        ValueError: a field of the wrong kind or out of range, naming it: a loss weight below 0
+            (``"lambda_fwd must be a finite number >= 0; got -1.0"``) or all of them 0, a
+            non-positive size.
     """
 
     n_factors: int
@@ -119,9 +124,7 @@ class NMSACFConfig:
         if self.n_negatives is not None:
             checks.positive_int("n_negatives", self.n_negatives, minimum=2)
         checks.non_negative("noise_std", self.noise_std)
-        weights = (self.lambda_fwd, self.lambda_inv, self.lambda_decoder, self.lambda_subgoal)
-        if any(w < 0 for w in weights) or sum(weights) == 0:
-            raise ValueError(f"loss weights must be >= 0 and not all 0; got {weights}")
+        check_loss_weights(self, ("lambda_fwd", "lambda_inv", "lambda_decoder", "lambda_subgoal"))
 
     @property
     def latent_dim(self) -> int:

@@ -75,9 +75,12 @@ def factorization_scores(R, *, align: bool = True) -> dict[str, float]:
 
     Returns:
         ``{"diag", "off_ch3", "off_mean", "off_max"}`` as Python floats.
+
+    Raises:
+        ValueError: ``R`` not a finite non-negative matrix, or ``align`` not ``True`` / ``False``.
     """
     r = checks.matrix("R", R, nonneg=True)
-    if align:
+    if checks.flag("align", align):
         r, _ = hungarian_align(r)
     elif r.shape[0] < r.shape[1]:
         r = np.vstack([r, np.zeros((r.shape[1] - r.shape[0], r.shape[1]))])

@@ -39,12 +39,17 @@ def axis_leak(z, z_next, s, s_next, *, atol: float = 1e-8) -> np.ndarray:
 
     Returns:
         ``float64`` array ``[K_z, K_s]``, rows summing to 1 (over assessable factors).
+
+    Raises:
+        ValueError: arrays that are not finite ``[N, K]`` samples of one ``N`` and matching shapes,
+            or ``atol`` not a finite number >= 0.
     """
     z0, _ = checks.samples("z", z, allow_blocks=False)
     z1, _ = checks.samples("z_next", z_next, allow_blocks=False)
     s0, _ = checks.samples("s", s, allow_blocks=False)
     s1, _ = checks.samples("s_next", s_next, allow_blocks=False)
     checks.same_n(z=z0, z_next=z1, s=s0, s_next=s1)
+    atol = checks.non_negative("atol", atol)
     if z0.shape != z1.shape or s0.shape != s1.shape:
         raise ValueError(
             f"z/z_next and s/s_next must have equal shapes; got {z0.shape}/{z1.shape} and "

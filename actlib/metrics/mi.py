@@ -32,6 +32,11 @@ def mi_matrix(s, z, *, n_neighbors: int = 3, seed: int = 0) -> np.ndarray:
 
     Returns:
         ``float64`` array ``[K_s, K_z]`` (note the order: rows are ground features).
+
+    Raises:
+        ValueError: ``s`` / ``z`` not finite ``[N, K]`` samples of one ``N``, ``n_neighbors`` not a
+            positive integer below ``N``, or ``seed`` negative or above ``2**32 - 1``.
+        TypeError: ``seed`` not an integer.
     """
     from sklearn.feature_selection import mutual_info_regression
 
@@ -39,6 +44,7 @@ def mi_matrix(s, z, *, n_neighbors: int = 3, seed: int = 0) -> np.ndarray:
     z2, _ = checks.samples("z", z, allow_blocks=False)
     n = checks.same_n(s=s2, z=z2)
     checks.positive_int("n_neighbors", n_neighbors)
+    seed = checks.seed("seed", seed, maximum=2**32 - 1)  # scikit-learn's random_state range
     if n <= n_neighbors:
         raise ValueError(f"need more samples than n_neighbors={n_neighbors}; got N={n}")
     out = np.empty((s2.shape[1], z2.shape[1]))

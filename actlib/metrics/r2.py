@@ -277,9 +277,14 @@ def corrected_r2(R, s=None, *, baseline=None, eps: float = 1e-6, **regressor_kwa
 
     Returns:
         ``float64`` array ``[K_z, K_s]`` with values in [0, 1] when ``R`` is in [0, 1].
+
+    Raises:
+        ValueError: ``R`` not a finite matrix or above 1, ``baseline`` not ``[K_s]`` values in
+            [0, 1], both or neither of ``s`` and ``baseline``, or ``eps`` not a finite number >= 0.
     """
     r = checks.matrix("R", R)
     checks.at_most_one("R", r)
+    eps = checks.non_negative("eps", eps)
     if (baseline is None) == (s is None):
         raise ValueError("corrected_r2 needs exactly one of s (to compute baselines) or baseline=")
     if baseline is None:

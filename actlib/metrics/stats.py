@@ -92,7 +92,12 @@ def nmse(pred, target, *, per_column: bool = False):
 
     Returns:
         a float, or a ``float64`` array ``[D]`` when ``per_column``.
+
+    Raises:
+        ValueError: arrays that are not finite, of unequal shapes, with ``N < 2`` or a constant
+            target column, or ``per_column`` not ``True`` / ``False``.
     """
+    per_column = checks.flag("per_column", per_column)
     p, t = checks.as_float("pred", pred), checks.as_float("target", target)
     if p.shape != t.shape:
         raise ValueError(f"pred and target must have the same shape; got {p.shape} and {t.shape}")
