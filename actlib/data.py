@@ -44,7 +44,8 @@ _REQUIRED = ("obs", "action", "next_obs", "state", "next_state")
 _OPTIONAL = ("phase", "kappa", "reward", "done")
 _FLOAT_OR_PIXELS = ("obs", "next_obs")
 _FLOATS = ("state", "next_state", "reward")
-_INTEGERS = ("phase", "kappa")
+#: The integer fields and their least value: a phase is a label from 0, a duration lasts a step or more.
+_INTEGERS = {"phase": 0, "kappa": 1}
 
 
 def _kind(array) -> str:
@@ -63,14 +64,16 @@ class Transitions:
         obs, next_obs: ``[N, *obs_shape]`` float (features) or uint8 (pixels).
         action: ``int [N]`` discrete actions or ``float [N, d_a]`` continuous actions.
         state, next_state: ``float [N, K_s]`` ground-truth factors (or ``[N, K_s, d]`` blocks).
-        phase: optional ``int [N]`` phase label (Chapter 6).
-        kappa: optional ``int [N]`` duration of the transition (options, multi-step segments).
+        phase: optional ``int [N]`` phase label (Chapter 6), each ``>= 0``.
+        kappa: optional ``int [N]`` duration of the transition (options, multi-step segments),
+            each ``>= 1``.
         reward: optional ``float [N]``.
         done: optional ``bool [N]`` episode termination after the transition.
 
     Raises:
         ValueError: on unequal leading dimensions, empty data, mismatched obs/next_obs or
-            state/next_state shapes, wrong dtypes, or NaN/Inf in float fields.
+            state/next_state shapes, wrong dtypes, NaN/Inf in float fields, a negative ``phase``
+            or a ``kappa`` below 1.
     """
 
     obs: Any
@@ -120,6 +123,9 @@ class Transitions:
                 raise ValueError(f"{name} must be a float array; got dtype {value.dtype}")
             if name in _INTEGERS and kind not in "iu":
                 raise ValueError(f"{name} must be an integer array; got dtype {value.dtype}")
+            if name in _INTEGERS and int(np.min(np.asarray(value))) < _INTEGERS[name]:
+                raise ValueError(f"{name} must be integers >= {_INTEGERS[name]}; got values in "
+                                 f"[{np.min(np.asarray(value))}, {np.max(np.asarray(value))}]")
             if name == "done" and kind != "b":
                 raise ValueError(f"done must be a bool array; got dtype {value.dtype}")
             if kind == "f" and not bool(np.all(np.isfinite(np.asarray(value)))):
@@ -165,10 +171,11 @@ class Transitions:
 
 
 def _check_key(key) -> jax.Array:
-    if isinstance(key, int | np.integer):
+    """``key`` as a ``jax.random`` key: a key unchanged, an integer seed (not a bool) made into one."""
+    if checks.is_int(key):
         return jax.random.key(int(key))
     if not isinstance(key, jax.Array):
-        raise TypeError(f"expected a PRNG key or an int seed; got {type(key).__name__}")
+        raise TypeError(f"key must be a jax.random key or an integer seed; got {type(key).__name__} {key!r:.40}")
     return key
 
 
@@ -182,15 +189,20 @@ def train_test_split(data: Transitions, key, *, test_fraction: float = 0.2) -> t
 
     Returns:
         ``(train, test)`` with ``round(N * test_fraction)`` test samples (at least 1 each).
+
+    Raises:
+        ValueError: ``test_fraction`` not a number in (0, 1) (text and bools refused), or a split
+            left empty.
+        TypeError: ``key`` neither a ``jax.random`` key nor an integer (``True`` is not a seed).
     """
-    if not 0.0 < float(test_fraction) < 1.0:
-        raise ValueError(f"test_fraction must be in (0, 1); got {test_fraction}")
+    test_fraction = checks.real("test_fraction", test_fraction, low=0.0, high=1.0, low_open=True, high_open=True)
+    key = _check_key(key)
     n = len(data)
     n_test = int(round(n * float(test_fraction)))
     if n < 2 or n_test < 1 or n_test > n - 1:
         raise ValueError(f"cannot split {n} samples with test_fraction={test_fraction}: each split "
                          "needs at least one sample")
-    order = np.asarray(jax.random.permutation(_check_key(key), n))
+    order = np.asarray(jax.random.permutation(key, n))
     return data.take(order[n_test:]), data.take(order[:n_test])
 
 
@@ -341,16 +353,28 @@ def cached_dataset(name: str, config: Mapping[str, Any], build: Callable[[], Map
     Args:
         name: dataset family name (e.g. ``"grid2d"``).
         config: JSON-serialisable settings that determine the data (seed included).
-        build: zero-argument function returning a mapping of numpy arrays.
+        build: zero-argument function returning a mapping of numpy arrays (no object arrays).
         root: cache folder (default ``$ACTLIB_CACHE/datasets`` or ``~/.cache/actlib/datasets``).
+
+    Raises:
+        ValueError: a ``name`` that is not alphanumeric (with ``-`` / ``_``), a ``config`` that is
+            not JSON-serialisable.
+        TypeError: ``build()`` returned something other than a mapping of arrays that ``.npz``
+            stores without pickling (nothing is written then).
     """
     path = dataset_cache_path(name, config, root=root)
     meta_path = path.with_suffix(".json")
     arrays = _read_verified(path, meta_path)
     if arrays is not None:
         return arrays
-    built = {key: np.asarray(value) for key, value in dict(build()).items()}
-    payload = npz_bytes(built)
+    arrays = build()
+    if not isinstance(arrays, Mapping):
+        raise TypeError(f"build() must return a mapping of arrays; got {type(arrays).__name__} {arrays!r:.40}")
+    built = {key: np.asarray(value) for key, value in arrays.items()}
+    try:
+        payload = npz_bytes(built)
+    except TypeError as error:  # an object array
+        raise TypeError(f"build() must return arrays that .npz stores without pickling: {error}") from error
     atomic_write_bytes(path, payload)
     atomic_write_json(meta_path, {"format": _CACHE_FORMAT, "name": name, "config": dict(config),
                                   "sha256": sha256_file(path), "arrays": {k: list(v.shape) for k, v in built.items()}})

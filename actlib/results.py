@@ -70,6 +70,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from actlib import checks
 from actlib._io import load_npz, npz_bytes, sha256_bytes
 
 __all__ = ["ResultIntegrityError", "ManifestError", "data_dir", "provenance", "save_result",
@@ -536,21 +537,40 @@ def save_result(name: str, values: Mapping[str, Any], *, config: Mapping[str, An
 
     Args:
         name: result name, e.g. ``"ch3_grid2d_acf_seed0"``.
-        values: the numbers (JSON-serialisable: floats, lists, nested dicts). NaN/Inf are refused.
-        config: the full configuration that produced them.
-        seeds: seeds used.
-        wall_time_s: wall time of the run.
-        command: the command that regenerates this result.
+        values: the numbers, a mapping (JSON-serialisable: floats, lists, nested dicts). NaN/Inf
+            are refused.
+        config: the full configuration that produced them, a JSON-serialisable mapping.
+        seeds: seeds used, a sequence of integers (not bools, not floats).
+        wall_time_s: wall time of the run, a finite number >= 0.
+        command: the command that regenerates this result, a string.
         origin: the :func:`provenance` taken when the run *started* (default: taken now), so a
             commit made while a long run was going is not attributed to it.
 
     Raises:
-        ValueError: NaN/Inf in the record. TypeError: a value JSON cannot hold.
+        ValueError / TypeError: an argument of the wrong kind, naming it (``values`` or ``config``
+            not a mapping, NaN/Inf or a value JSON cannot hold in them, a seed that is not an
+            integer, a negative or non-finite ``wall_time_s``, a ``command`` that is not a
+            string), before anything is written.
         ManifestError: the manifest is unusable (nothing is written).
     """
     path = result_path(name)
+    for field, part in (("values", values), ("config", config)):
+        if not isinstance(part, Mapping):
+            raise TypeError(f"{field} must be a mapping (a dict); got {type(part).__name__} {part!r:.40}")
+        try:
+            _json_bytes(dict(part))
+        except ValueError as error:
+            raise ValueError(f"result {name!r}: {field} must be JSON-serialisable without NaN/Inf: {error}") from error
+        except TypeError as error:
+            raise TypeError(f"result {name!r}: {field} must be JSON-serialisable: {error}") from error
+    if isinstance(seeds, str | bytes | Mapping) or not isinstance(seeds, Sequence | np.ndarray):
+        raise TypeError(f"seeds must be a sequence of integers; got {type(seeds).__name__} {seeds!r:.40}")
+    seeds = [checks.integer(f"seeds[{i}]", s, wrong_type=TypeError) for i, s in enumerate(seeds)]
+    wall_time_s = checks.non_negative("wall_time_s", wall_time_s)
+    if not isinstance(command, str):
+        raise TypeError(f"command must be a string; got {type(command).__name__} {command!r:.40}")
     record = {"format": _FORMAT, "name": name, "values": dict(values), "config": dict(config),
-              "seeds": [int(s) for s in seeds], "wall_time_s": float(wall_time_s),
+              "seeds": seeds, "wall_time_s": wall_time_s,
               "command": command, "provenance": dict(origin) if origin is not None else provenance()}
     try:
         data = _json_bytes(record)
@@ -646,6 +666,11 @@ def save_checkpoint(name: str, params, *, config: Mapping[str, Any], command: st
     The leaves are stored as plain arrays named by their key paths (``"['encoder']['Dense_0']..."``),
     next to a JSON ``__meta__`` entry holding ``config``, ``command``, the key paths and the
     :func:`provenance` (``origin``, default: now). Nothing is pickled.
+
+    Raises:
+        ValueError: ``params`` has no array leaves, or a leaf that is not a finite numeric array
+            (``"checkpoint 'x': params['w'] must be a finite numeric array"``); nothing is written.
+        ManifestError: the manifest is unusable (nothing is written).
     """
     path = checkpoint_path(name)
     leaves = _keyed_leaves(params)
@@ -653,7 +678,7 @@ def save_checkpoint(name: str, params, *, config: Mapping[str, Any], command: st
         raise ValueError(f"checkpoint {name!r}: params has no array leaves")
     for key, leaf in leaves:
         if leaf.dtype == object or not np.all(np.isfinite(leaf)):
-            raise ValueError(f"checkpoint {name!r}: leaf {key} must be a finite numeric array")
+            raise ValueError(f"checkpoint {name!r}: params{key} must be a finite numeric array")
     meta = {"format": _FORMAT, "name": name, "config": dict(config), "command": command,
             "keys": [key for key, _ in leaves],
             "provenance": dict(origin) if origin is not None else provenance()}
@@ -700,7 +725,8 @@ def load_checkpoint(name: str, like, *, regenerate_hint: str | None = None) -> t
     Raises:
         FileNotFoundError, ResultIntegrityError: as :func:`load_result` (the record: a JSON
             ``__meta__`` object with the key paths, and one array per key path).
-        ValueError: the checkpoint belongs to a different model (key paths, shapes or dtypes differ).
+        ValueError: the checkpoint belongs to a different model than ``like`` (key paths, shapes or
+            dtypes differ; the message names ``like``).
     """
     import jax
 
@@ -712,14 +738,14 @@ def load_checkpoint(name: str, like, *, regenerate_hint: str | None = None) -> t
         like = like(meta)
     expected = _keyed_leaves(like)
     if meta["keys"] != [key for key, _ in expected]:
-        raise ValueError(f"checkpoint {name!r} holds parameters {meta['keys']}, but the model given "
-                         f"has {[key for key, _ in expected]}")
+        raise ValueError(f"checkpoint {name!r} holds parameters {meta['keys']}, but like (the model "
+                         f"given) has {[key for key, _ in expected]}")
     leaves = []
     for i, (key, template) in enumerate(expected):
         stored = arrays[f"leaf_{i:04d}"]
         if stored.shape != template.shape or stored.dtype != template.dtype:
-            raise ValueError(f"checkpoint {name!r}: {key} is {stored.dtype}{list(stored.shape)}, the "
-                             f"model expects {template.dtype}{list(template.shape)}")
+            raise ValueError(f"checkpoint {name!r}: {key} is {stored.dtype}{list(stored.shape)}, but like "
+                             f"(the model given) expects {template.dtype}{list(template.shape)}")
         leaves.append(stored)
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), meta
 

@@ -171,3 +171,35 @@ def test_cache_rejects_bad_names_configs_and_object_arrays(tmp_path):
         config_hash({"f": object()})
     with pytest.raises(TypeError, match="pickling"):
         cached_dataset("toy", {}, lambda: {"x": np.array([{}], dtype=object)}, root=tmp_path)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(phase=np.full(50, -1)), r"^phase must be integers >= 0; got values in \[-1, -1\]"),
+    (dict(kappa=np.full(50, -1)), r"^kappa must be integers >= 1; got values in \[-1, -1\]"),
+    (dict(kappa=np.zeros(50, np.int32)), r"^kappa must be integers >= 1; got values in \[0, 0\]"),
+])
+def test_transitions_refuse_negative_phases_and_durations_below_one(change, message):
+    with pytest.raises(ValueError, match=message):
+        Transitions(**{**_transitions().fields, **change})
+    Transitions(**{**_transitions().fields, "phase": np.zeros(50, np.int32), "kappa": np.ones(50, np.int32)})
+
+
+def test_split_refuses_text_fractions_and_bool_keys():
+    """``test_fraction='0.2'`` and ``key=True`` (a bool is an int) were taken."""
+    with pytest.raises(ValueError, match=r"^test_fraction must be a finite number in \(0, 1\); got '0.2'"):
+        train_test_split(_transitions(), 0, test_fraction="0.2")
+    with pytest.raises(TypeError, match=r"^key must be a jax.random key or an integer seed; got bool True"):
+        train_test_split(_transitions(), True)
+    train, test = train_test_split(_transitions(), np.int64(0), test_fraction=np.float32(0.2))
+    assert (len(train), len(test)) == (40, 10)
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: 5, r"^build\(\) must return a mapping of arrays; got int 5"),
+    (lambda: [np.arange(3)], r"^build\(\) must return a mapping of arrays; got list"),
+    (lambda: {"x": np.array([None, 1])}, r"^build\(\) must return arrays that .npz stores without pickling"),
+])
+def test_cache_refuses_what_build_returns_naming_build_and_writes_nothing(tmp_path, build, message):
+    with pytest.raises(TypeError, match=message):
+        cached_dataset("toy", {}, build, root=tmp_path)
+    assert list(tmp_path.iterdir()) == []

@@ -395,3 +395,53 @@ def test_a_symlinked_results_folder_is_refused_for_reading_and_writing(data_fold
         _save_values("ch0_demo", {"diag": 0.25})
     assert not list(elsewhere.iterdir())
     assert any("results: is a symbolic link" in p for p in results.verify_manifest())
+
+
+_GOOD_RECORD = dict(config={"steps": 10}, seeds=[0, 1], wall_time_s=1.5, command="python -m actlib.reproduce ch0")
+
+
+@pytest.mark.parametrize("change, error, message", [
+    ({"values": {"x": object()}}, TypeError, r"^result 'ch0_new': values must be JSON-serialisable"),
+    ({"values": {"x": float("nan")}}, ValueError, r"^result 'ch0_new': values must be JSON-serialisable without NaN"),
+    ({"values": [1, 2]}, TypeError, r"^values must be a mapping"),
+    ({"config": "abc"}, TypeError, r"^config must be a mapping"),
+    ({"config": {"f": object()}}, TypeError, r"^result 'ch0_new': config must be JSON-serialisable"),
+    ({"seeds": [1.5]}, TypeError, r"^seeds\[0\] must be an integer; got 1\.5"),
+    ({"seeds": [0, True]}, TypeError, r"^seeds\[1\] must be an integer; got True"),
+    ({"seeds": ["a"]}, TypeError, r"^seeds\[0\] must be an integer"),
+    ({"seeds": "01"}, TypeError, r"^seeds must be a sequence of integers"),
+    ({"wall_time_s": -1.0}, ValueError, r"^wall_time_s must be a finite number >= 0; got -1\.0"),
+    ({"wall_time_s": "1"}, ValueError, r"^wall_time_s must be a finite number >= 0"),
+    ({"wall_time_s": float("nan")}, ValueError, r"^wall_time_s must be a finite number >= 0"),
+    ({"command": 5}, TypeError, r"^command must be a string; got int 5"),
+])
+def test_save_result_refuses_bad_arguments_naming_them_and_writes_nothing(data_folder, change, error, message):
+    """``seeds=[1.5]`` was stored as [1], ``wall_time_s=-1`` and ``command=5`` as given; others failed
+    with messages naming no argument ("dictionary update sequence element #0 ...")."""
+    kwargs = {"values": {"x": 1.0}, **_GOOD_RECORD, **change}
+    values = kwargs.pop("values")
+    with pytest.raises(error, match=message):
+        results.save_result("ch0_new", values, **kwargs)
+    assert not (data_folder / "results").exists() or not list((data_folder / "results").iterdir())
+    assert not (data_folder / "manifest.json").exists()
+
+
+def test_save_result_takes_numpy_seeds_and_times_as_the_numbers_they_hold(data_folder):
+    import numpy as np
+
+    results.save_result("ch0_new", {"x": 1.0}, **{**_GOOD_RECORD, "seeds": (np.int64(3),),
+                                                  "wall_time_s": np.float32(2.5)})
+    record = results.load_result("ch0_new")
+    assert record["seeds"] == [3] and record["wall_time_s"] == 2.5
+
+
+def test_checkpoint_refusals_name_params_and_like(data_folder):
+    import numpy as np
+
+    results.save_checkpoint("ch0_net", {"w": np.zeros(3, np.float32)}, config={}, command="c")
+    with pytest.raises(ValueError, match=r"^checkpoint 'ch0_net': params\['w'\] must be a finite numeric array"):
+        results.save_checkpoint("ch0_net", {"w": np.full(3, np.nan)}, config={}, command="c")
+    with pytest.raises(ValueError, match=r"\['w'\] is float32\[3\], but like \(the model given\) expects float32\[4\]"):
+        results.load_checkpoint("ch0_net", {"w": np.zeros(4, np.float32)})
+    with pytest.raises(ValueError, match=r"but like \(the model given\) has \[\"\['v'\]\"\]"):
+        results.load_checkpoint("ch0_net", {"v": np.zeros(3, np.float32)})
