@@ -52,6 +52,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -276,8 +277,7 @@ def _env_probes() -> list[Probe]:
     from actlib import envs
     from actlib.envs import DoorKey, FourRooms, Grid2D, Lamp, Taxi
 
-    def p(name, argument, call, kind="refuse"):
-        return Probe(name, argument, call, kind, "envs")
+    p = functools.partial(Probe, group="envs")
 
     return [
         p("Grid2D(size=True)", "size", lambda: Grid2D(size=True)),
@@ -346,8 +346,7 @@ def _collect(*args, **kwargs):
 def _collect_probes() -> list[Probe]:
     from actlib.envs import Grid2D
 
-    def p(name, argument, call, kind="refuse"):
-        return Probe(name, argument, call, kind, "collect")
+    p = functools.partial(Probe, group="collect")
 
     return [
         p("collect('grid2d', 10, seed=1.5)", "seed", lambda: _collect("grid2d", 10, seed=1.5)),
@@ -414,8 +413,7 @@ def _config_probes() -> list[Probe]:
         VAEConfig,
     )
 
-    def p(name, argument, call, kind="refuse"):
-        return Probe(name, argument, call, kind, "configs")
+    p = functools.partial(Probe, group="configs")
 
     return [
         p("ACFConfig(n_factors=True, n_actions=5)", "n_factors", lambda: ACFConfig(True, 5)),
@@ -517,8 +515,7 @@ def _fit_with_damaged_state():
 def _fit_probes() -> list[Probe]:
     from actlib.training_state import TrainingState
 
-    def p(name, argument, call, kind="refuse"):
-        return Probe(name, argument, call, kind, "fit")
+    p = functools.partial(Probe, group="fit")
 
     nan_data = {"x": _spoiled(np.ones((16, 3), np.float32), NAN), "y": np.zeros(16, np.float32)}
     return [
@@ -604,8 +601,7 @@ def _metric_probes() -> list[Probe]:
     )
     from actlib.metrics import off_ch3_lower_bound
 
-    def p(name, argument, call, kind="refuse"):
-        return Probe(name, argument, call, kind, "metrics")
+    p = functools.partial(Probe, group="metrics")
 
     b = np.array([0.1, 0.2])
     return [
@@ -700,8 +696,7 @@ def _rebuilt_after_damage():
 def _data_probes() -> list[Probe]:
     from actlib import minibatches, random_mlp_mixing, train_test_split
 
-    def p(name, argument, call, kind="refuse", check=None):
-        return Probe(name, argument, call, kind, "data", check=check)
+    p = functools.partial(Probe, group="data")
 
     n = 8
     return [
@@ -763,8 +758,7 @@ def _mode_from(value: str):
 def _mode_probes() -> list[Probe]:
     from actlib import by_mode, seeds
 
-    def p(name, argument, call, kind="refuse", check=None):
-        return Probe(name, argument, call, kind, "modes", check=check)
+    p = functools.partial(Probe, group="modes")
 
     return [
         p("by_mode(1, 2, current='fast')", "mode", lambda: by_mode(1, 2, current="fast")),
