@@ -361,9 +361,9 @@ class AntmazeOptionEnv(gym.Env):
         self.goal = None if goal is None else _check_goal(goal)
         self.goal_reward = float(checks.finite("goal_reward", goal_reward))
         self.ant = Antmaze(config, actor=actor)
-        self.terminate_at_goal = bool(terminate_at_goal)
+        self.terminate_at_goal = checks.flag("terminate_at_goal", terminate_at_goal)
         self.max_options = checks.positive_int("max_options", max_options)
-        self.probe_initiation = bool(probe_initiation)
+        self.probe_initiation = checks.flag("probe_initiation", probe_initiation)
         self.action_space = gym.spaces.Discrete(len(OPTION_NAMES))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (29,), np.float32)
         self._t = 0

@@ -625,7 +625,7 @@ class Pinball(gym.Env):
         self.noise_std = checks.non_negative("noise_std", noise_std)
         self.ball_min_px = checks.non_negative("ball_min_px", ball_min_px)
         self.goal = _check_goal(goal) if goal is not None else tuple(self.layout.target)
-        self.terminate_at_goal = bool(terminate_at_goal)
+        self.terminate_at_goal = checks.flag("terminate_at_goal", terminate_at_goal)
         self.max_steps = checks.positive_int("max_steps", max_steps)
         for name, value in (("max_speed", max_speed), ("thrust_cost", thrust_cost), ("step_cost", step_cost),
                             ("goal_reward", goal_reward), ("gamma", gamma)):
