@@ -658,6 +658,15 @@ def _keyed_leaves(params) -> list[tuple[str, np.ndarray]]:
     return [(jax.tree_util.keystr(path), np.asarray(leaf)) for path, leaf in flat]
 
 
+def _keyed_shapes(params) -> list[tuple[str, tuple[tuple[int, ...], np.dtype]]]:
+    """``(key path, (shape, dtype))`` of each leaf: arrays, or ``jax.ShapeDtypeStruct`` templates."""
+    import jax
+
+    flat, _ = jax.tree_util.tree_flatten_with_path(params)
+    return [(jax.tree_util.keystr(path), (tuple(np.shape(leaf)), np.dtype(getattr(leaf, "dtype", np.asarray(leaf).dtype))))
+            for path, leaf in flat]
+
+
 def save_checkpoint(name: str, params, *, config: Mapping[str, Any], command: str,
                     origin: Mapping[str, Any] | None = None) -> Path:
     """Write a parameter pytree to ``data/checkpoints/<name>.npz`` with its sha256 in the manifest
@@ -714,9 +723,10 @@ def load_checkpoint(name: str, like, *, regenerate_hint: str | None = None) -> t
     """Load and verify ``data/checkpoints/<name>.npz`` into the structure of ``like``.
 
     Args:
-        like: a parameter pytree of the model the checkpoint belongs to (e.g. ``method.init(key)``),
-            or a function of the stored ``__meta__`` record returning one (when the model's shape
-            depends on the stored config); its key paths, shapes and dtypes must match exactly.
+        like: a parameter pytree of the model the checkpoint belongs to (e.g. ``method.init(key)``,
+            or only its shapes, ``jax.eval_shape(method.init, key)``), or a function of the stored
+            ``__meta__`` record returning one (when the model's shape depends on the stored
+            config); its key paths, shapes and dtypes must match exactly.
 
     Returns:
         ``(params, meta)``: the stored parameters as a pytree shaped like ``like``, and the
@@ -736,16 +746,16 @@ def load_checkpoint(name: str, like, *, regenerate_hint: str | None = None) -> t
     meta = _checkpoint_meta(path, arrays, hint)
     if callable(like):
         like = like(meta)
-    expected = _keyed_leaves(like)
+    expected = _keyed_shapes(like)
     if meta["keys"] != [key for key, _ in expected]:
         raise ValueError(f"checkpoint {name!r} holds parameters {meta['keys']}, but like (the model "
                          f"given) has {[key for key, _ in expected]}")
     leaves = []
-    for i, (key, template) in enumerate(expected):
+    for i, (key, (shape, dtype)) in enumerate(expected):
         stored = arrays[f"leaf_{i:04d}"]
-        if stored.shape != template.shape or stored.dtype != template.dtype:
+        if stored.shape != shape or stored.dtype != dtype:
             raise ValueError(f"checkpoint {name!r}: {key} is {stored.dtype}{list(stored.shape)}, but like "
-                             f"(the model given) expects {template.dtype}{list(template.shape)}")
+                             f"(the model given) expects {dtype}{list(shape)}")
         leaves.append(stored)
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves), meta
 

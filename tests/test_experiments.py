@@ -271,8 +271,8 @@ def test_an_interrupted_full_run_resumes_its_training_and_stores_what_an_uninter
 
 
 def test_training_execution_follows_the_backend(monkeypatch):
-    """On CPU: VAE and DMS on images use fit(loop="python") (their transposed convolutions are slow
-    inside a lax.scan body there), everything else scans, and seeds train one after another. On an
+    """On CPU: VAE and DMS on images and any CNN encoder use fit(loop="python") (convolutions are
+    slow inside a lax.scan body there), everything else scans, and seeds train one after another. On an
     accelerator every method scans with its seeds in one vmap."""
     pixels, features = (18, 18, 1), (8,)
     on_cpu = jax.default_backend() == "cpu"
@@ -283,6 +283,9 @@ def test_training_execution_follows_the_backend(monkeypatch):
         assert factorization.training_execution(method, pixels) == expected, name
     vector_vae = factorization.METHODS["vae"](factorization.n_factors("dbn_diagonal"), 5, features)
     assert factorization.training_execution(vector_vae, features)["loop"] == "scan"
+    for name in ("acf", "markov"):  # a CNN encoder is a convolution too
+        cnn = factorization.METHODS[name](factorization.n_factors("grid2d"), 5, pixels, encoder="cnn")
+        assert factorization.training_execution(cnn, pixels)["loop"] == ("python" if on_cpu else "scan"), name
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     pixel_vae = factorization.METHODS["vae"](factorization.n_factors("grid2d"), 5, pixels)
     assert factorization.training_execution(pixel_vae, pixels) == {"loop": "scan", "seed_batching": "vmap"}

@@ -262,3 +262,17 @@ def test_markov_verdict_reads_each_setting_against_the_reference():
     assert "no_smooth is not yet run" in text
     assert "unbounded goes furthest, 88% of the way to the thesis's Markov, so this one change carries" in text
     assert "cannot be read yet" in report.markov_verdict({}, "taxi")
+
+
+def test_cnn_verdict_reads_both_methods_against_the_mlp_encoder():
+    from actlib.experiments import ladder_report as report
+
+    records = {name: None for name in ladder.ladder()}
+    assert "not yet run" in report.cnn_verdict(records, "doorkey")
+    records.update(ch3_ladder_d_doorkey_ours=_record([0.14, 0.17], [0.21, 0.12]),
+                   ch3_ladder_b_doorkey_cnn=_record([0.45], [0.30]))
+    text = report.verdicts(records)["ch03_ladder_cnn_doorkey"]
+    assert "ACF is above Markov (diag 0.450 against 0.300; one seed, no spread)" in text
+    assert "moves ACF's diag against the MLP encoder by +0.310 (one seed, no spread)" in text
+    assert "moves Markov's diag against the MLP encoder by +0.090 (one seed, no spread)" in text
+    assert "(b) cnn" in report.verdicts(records)["ch03_ladder_gap_doorkey"]

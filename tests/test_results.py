@@ -124,6 +124,15 @@ def test_checkpoint_roundtrip_restores_structure_values_and_meta(data_folder):
     # the template may be a function of the stored meta (shapes that depend on the config)
     again, _ = results.load_checkpoint("ch0_net", lambda m: like if m["config"]["n_actions"] == 3 else None)
     assert np.array_equal(again["input_mean"], expected["input_mean"])
+    # or only shapes and dtypes (jax.eval_shape of an init), with the same checks
+    import jax
+
+    shapes = jax.tree_util.tree_map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), like)
+    from_shapes, _ = results.load_checkpoint("ch0_net", shapes)
+    assert np.array_equal(from_shapes["encoder"]["kernel"], expected["encoder"]["kernel"])
+    shapes["input_mean"] = jax.ShapeDtypeStruct((4,), np.float64)
+    with pytest.raises(ValueError, match=r"\['input_mean'\] is float32\[4\].*expects float64\[4\]"):
+        results.load_checkpoint("ch0_net", shapes)
     assert path.relative_to(data_folder).as_posix() in json.loads((data_folder / "manifest.json").read_text())["files"]
     assert results.verify_manifest() == []
 

@@ -92,7 +92,7 @@ def test_validation_data_differ_from_the_reported_evaluation_data():
     cell = make_cell(DOMAIN, METHOD, mode="quick")
     assert spec.data_seed == cell.data_seed
     assert spec.validation_seed not in (cell.data_seed, cell.data_seed + 1)  # train, reported evaluation
-    data = tuning._Data(spec)
+    data = tuning.StudyData(spec)
     evaluation = collect(DOMAIN, spec.n_eval, seed=cell.data_seed + 1)
     train = collect(DOMAIN, spec.n_eval, seed=cell.data_seed)
     assert data.validation.obs.shape == evaluation.obs.shape
@@ -112,7 +112,7 @@ def test_a_trial_trains_and_scores_as_its_cell(reference):
     assert cell.config_hash == trial.user_attrs["config"]["config_hash"]
     trained = train_cell(cell, progress=False)
     np.testing.assert_allclose(trained.losses[0].mean(), trial.user_attrs["final_loss"], rtol=1e-4)
-    data = tuning._Data(spec)
+    data = tuning.StudyData(spec)
     assert data.score(trained.encode(0, data.validation.obs))["value"] == pytest.approx(trial.value, abs=1e-3)
 
 
@@ -297,3 +297,57 @@ def test_tuned_cell_trains_the_pick_of_a_finished_search_with_the_reported_seeds
     assert cell.data_seed == untuned.data_seed
     assert cell.config_hash != untuned.config_hash and "tuned" not in untuned.as_config()
     assert tuning.finished_trials(METHOD, "taxi", directory=reference) == 0  # no journal
+
+
+def test_a_learning_curve_retrains_the_pick_and_scores_validation(reference, monkeypatch):
+    """The curve's last checkpoint at the search's budget is the pick's own validation score."""
+    from actlib.experiments import learning_curves
+
+    monkeypatch.setattr(tuning, "TRIALS", 3)
+    study = optuna.load_study(study_name=tuning.study_name(METHOD, DOMAIN),
+                              storage=tuning._storage(tuning.journal_path(METHOD, DOMAIN, directory=reference)))
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    best = max(complete, key=lambda t: t.value)
+    values = learning_curves.run_curve(DOMAIN, METHOD, steps=(10, TINY["steps"]), directory=reference)
+    assert values["steps"] == [10, TINY["steps"]]
+    assert values["validation"][-1]["value"] == pytest.approx(best.value, abs=1e-3)
+    assert values["final_loss"][-1] == pytest.approx(best.user_attrs["final_loss"], rel=1e-4)
+    assert learning_curves.plateau_step(values, tolerance=1.0) == 10
+    assert learning_curves.plateau_step({"steps": [1, 2, 3], "validation": [{"diag": d} for d in (0.1, 0.5, 0.51)]}) == 2
+    assert learning_curves.plateau_step({}) is None
+    with pytest.raises(ValueError, match="steps must be positive"):
+        learning_curves.run_curve(DOMAIN, METHOD, steps=(0, 5), directory=reference)
+    monkeypatch.setattr(tuning, "TRIALS", 99)
+    with pytest.raises(LookupError, match="has not finished"):
+        learning_curves.run_curve(DOMAIN, METHOD, directory=reference)
+
+
+def test_plateau_cell_trains_the_pick_to_its_stored_curves_plateau(reference, monkeypatch, tmp_path):
+    """A curve that plateaus past the search's budget gives the tuned cell at the plateau's steps;
+    one that plateaus within it, or no stored curve, gives None."""
+    from actlib.experiments import learning_curves
+    from actlib.results import save_result
+
+    monkeypatch.setattr(tuning, "TRIALS", 3)
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path))
+    monkeypatch.setattr(learning_curves, "CURVE_STEPS", (10, 40, 80))
+    assert learning_curves.plateau_cell(DOMAIN, METHOD, (0, 1), directory=reference) is None  # no curve stored
+    one_seed = learning_curves.curve_cell(DOMAIN, METHOD, (10, 40, 80), directory=reference)
+
+    def store(diags):
+        values = {"steps": [10, 40, 80], "validation": [{"diag": d} for d in diags]}
+        save_result(learning_curves.result_name(DOMAIN, METHOD), values,
+                    config=learning_curves._config(one_seed, (10, 40, 80)), seeds=(tuning.TUNING_SEED,),
+                    wall_time_s=1.0, command="test")
+
+    store((0.2, 0.6, 0.61))  # plateau at 40 steps, past the search's 20
+    cell = learning_curves.plateau_cell(DOMAIN, METHOD, (0, 1), directory=reference)
+    tuned = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference)
+    assert cell.name == f"ch3_{DOMAIN}_{METHOD}_tuned_plateau" and cell.budget == "plateau"
+    assert cell.steps == 40 and cell.seeds == (0, 1)
+    assert dataclasses.replace(cell, steps=tuned.steps, budget="") == tuned  # only the budget differs
+    assert cell.config_hash != tuned.config_hash and "budget" not in tuned.as_config()
+    store((0.6, 0.6, 0.61))  # plateau at 10 steps: the search's budget is already past it
+    assert learning_curves.plateau_cell(DOMAIN, METHOD, (0, 1), directory=reference) is None
+    with pytest.raises(ValueError, match="budget"):
+        make_cell(DOMAIN, METHOD, mode="quick", budget="plateau")  # an untuned cell has no curve

@@ -9,7 +9,10 @@
   (:mod:`actlib.experiments.tuning`, quick budget) has finished its
   :data:`~actlib.experiments.tuning.TRIALS` trials, the pick trained with the thesis's five seeds at
   the search's budget and scored on the reported evaluation set (``<domain>_<method>_tuned``).
-  A method whose search has not finished has no tuned run, and the chapter says so.
+  A method whose search has not finished has no tuned run, and the chapter says so;
+* in full mode, where a tuned pick's validation learning curve plateaus past the search's budget
+  (:func:`actlib.experiments.learning_curves.plateau_cell`), the same five seeds trained for the
+  plateau's steps (``<domain>_<method>_tuned_plateau``).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from collections.abc import Sequence
 
 from actlib.config import check_mode
 from actlib.experiments.factorization import ACF_ABLATIONS, DOMAINS, METHODS, make_cell
+from actlib.experiments.learning_curves import plateau_cell
 from actlib.experiments.protocol import ChapterPlan, Run
 from actlib.experiments.tuning import tuned_cell
 
@@ -45,6 +49,8 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     if mode == "full":
         tuned = (tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE) for domain in domains for method in chosen)
         out += [cell for cell in tuned if cell is not None]
+        longer = (plateau_cell(domain, method, TUNED_SEEDS) for domain in domains for method in chosen)
+        out += [cell for cell in longer if cell is not None]
     return out
 
 

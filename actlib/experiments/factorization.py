@@ -101,6 +101,10 @@ class FactorizationCell(Run):
         tuned: the random search whose best configuration the cell trains
             (:func:`actlib.experiments.tuning.tuned_cell`, e.g. ``"ch3_taxi_acf_quick"``); such a
             cell is named ``<name>_tuned``. ``""``: the untuned defaults.
+        budget: where a tuned cell's ``steps`` come from when not from its search:
+            ``"plateau"``, the plateau of the pick's validation learning curve
+            (:func:`actlib.experiments.learning_curves.plateau_cell`); such a cell is named
+            ``<name>_tuned_plateau``. ``""``: the search's (or the mode's) budget.
     """
 
     domain: str
@@ -116,6 +120,7 @@ class FactorizationCell(Run):
     ablation: str = ""
     checkpoint: bool = False
     tuned: str = ""
+    budget: str = ""
 
     def __post_init__(self):
         try:
@@ -129,13 +134,16 @@ class FactorizationCell(Run):
         if self.ablation and (self.method != "acf" or self.ablation not in ACF_ABLATIONS):
             raise KeyError(f"unknown ablation {self.ablation!r} for method {self.method!r}; ACF ablations: "
                            f"{sorted(ACF_ABLATIONS)}")
+        if self.budget not in ("", "plateau") or (self.budget and not self.tuned):
+            raise ValueError(f"budget must be '' or 'plateau' (of a tuned cell); got {self.budget!r}"
+                             + ("" if self.tuned else " on an untuned cell"))
 
     @property
     def name(self) -> str:
-        """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned]`` (``ch4_`` for the
-        toy DBN domains)."""
+        """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned[_<budget>]]``
+        (``ch4_`` for the toy DBN domains)."""
         suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "") + (
-            "_tuned" if self.tuned else "")
+            "_tuned" if self.tuned else "") + (f"_{self.budget}" if self.budget else "")
         return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
     def as_config(self) -> dict[str, Any]:
@@ -143,7 +151,7 @@ class FactorizationCell(Run):
         config["seeds"] = list(self.seeds)
         config["method_config"] = dict(self.method_config)
         # Cells without an ablation, a checkpoint or tuning keep the hashes they had before those existed.
-        for key in ("ablation", "checkpoint", "tuned"):
+        for key in ("ablation", "checkpoint", "tuned", "budget"):
             if not config[key]:
                 del config[key]
         return config
@@ -243,11 +251,13 @@ def training_execution(method, obs_shape) -> dict[str, str]:
     ``loop`` and ``seed_batching`` arguments, chosen per backend (the same steps and keys either
     way, so the result changes only by rounding; see the README's benchmarks).
 
-    On XLA's CPU backend: ``loop="python"`` for a method with a CNN decoder (VAE, DMS on pixels),
-    whose transposed convolutions ran 2.5x slower inside a ``lax.scan`` body than as one jitted
-    call per step (jax-ml/jax#12868), and ``seed_batching="sequential"``, since the batched
-    convolutions of a ``vmap`` over seeds ran 1.4-1.7x slower than the seeds one after another.
-    On an accelerator: ``"scan"`` and ``"vmap"``, which keep it busy.
+    On XLA's CPU backend: ``loop="python"`` for a method with a convolution, a CNN decoder (VAE,
+    DMS on pixels) or a CNN encoder (``encoder="cnn"``): convolutions ran far slower inside a
+    ``lax.scan`` body than as one jitted call per step (jax-ml/jax#12868; transposed convolutions
+    2.5x; ACF with a 32-32-64 CNN encoder on DoorKey about 14x, 15 s against 1.1 s a step), and
+    ``seed_batching="sequential"``, since the batched convolutions of a ``vmap`` over seeds ran
+    1.4-1.7x slower than the seeds one after another. On an accelerator: ``"scan"`` and ``"vmap"``,
+    which keep it busy.
     """
     import jax
 
@@ -257,7 +267,8 @@ def training_execution(method, obs_shape) -> dict[str, str]:
         return {"loop": "scan", "seed_batching": "vmap"}
     kind = getattr(method.config, "decoder", None)
     cnn_decoder = kind is not None and decoder_kind(obs_shape, kind) == "cnn"
-    return {"loop": "python" if cnn_decoder else "scan", "seed_batching": "sequential"}
+    cnn_encoder = getattr(method.config, "encoder", "mlp") == "cnn"
+    return {"loop": "python" if cnn_decoder or cnn_encoder else "scan", "seed_batching": "sequential"}
 
 
 def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
@@ -416,8 +427,9 @@ def load_trained_checkpoint(cell: FactorizationCell) -> TrainedCell:
         n_actions, obs_shape = int(meta["config"]["n_actions"]), evaluation.obs.shape[1:]
         method = METHODS[cell.method](n_factors(cell.domain), n_actions, obs_shape,
                                       **dict(cell.method_config))
-        mean = np.zeros(int(np.prod(obs_shape)), np.float32)
-        return {"params": method.init(jax.random.key(0)), "input_mean": mean}
+        mean = jax.ShapeDtypeStruct((int(np.prod(obs_shape)),), np.float32)
+        # shapes and dtypes only: running init op by op compiled ~90 small programs (~35 s on Taxi)
+        return {"params": jax.eval_shape(method.init, jax.random.key(0)), "input_mean": mean}
 
     stored, meta = load_checkpoint(cell.name, build, regenerate_hint=hint)
     method = METHODS[cell.method](n_factors(cell.domain), int(meta["config"]["n_actions"]),

@@ -13,7 +13,9 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   drop-off anywhere, one random step per fresh start; DoorKey: Minigrid/NAVIX-like starts with
   NAVIX's irreversible door). Each protocol's factor dependence ``b_j`` and marginals are stored.
 * (c) all ``N - 1`` in-batch negatives (Algorithm 1, line 4) instead of 31 sampled ones.
-* (b) a CNN encoder instead of the flattened-pixel MLP.
+* (b) a CNN encoder instead of the flattened-pixel MLP (:class:`actlib.nn.encoders.CNNEncoder`'s
+  default stack): ACF alone on Taxi; ACF and Markov on DoorKey, where rung (a) says both identify
+  more without perception.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
 * (g) the Markov baseline's own settings, one at a time (Grid2D and Taxi): ``tanh`` latents
@@ -202,6 +204,10 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     }
     for (rung, variant), overrides in acf_only.items():
         rungs.append(Rung(rung, "taxi", variant, methods=(("acf", overrides),), seeds=seeds))
+    # DoorKey: rung (a) identifies more from the true factors than rung (d) from pixels, for both
+    # methods, so the encoder of pixels is tried for both.
+    cnn = (("encoder", "cnn"),)
+    rungs.append(Rung("b", "doorkey", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
     markov_only = {
         "unbounded": ((("encoder_bounded", False),), ()),

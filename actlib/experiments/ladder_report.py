@@ -32,7 +32,7 @@ from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
 __all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
-           "markov_verdict", "verdicts"]
+           "markov_verdict", "cnn_verdict", "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
 
@@ -283,6 +283,21 @@ def markov_verdict(records: Records, domain: str) -> str:
     return text
 
 
+def cnn_verdict(records: Records, domain: str) -> str:
+    """Rung (b) on ``domain`` for ACF and Markov: each method's CNN diag against its MLP one (rung d)."""
+    name, reference = _name("b", domain, "cnn"), _name("d", domain, "ours")
+    versus = _vs_markov(records, name)
+    if versus is None:
+        return f"rung (b) on {domain} (a CNN encoder for ACF and Markov) is not yet run"
+    shifts = []
+    for method in ("acf", "markov"):
+        values, ref = diag_by_seed(records, name, method), diag_by_seed(records, reference, method)
+        label = "ACF's" if method == "acf" else "Markov's"
+        shifts.append(_shift(None if ref is None else effect(values, ref),
+                             f"the CNN moves {label} diag against the MLP encoder"))
+    return f"with a CNN encoder on {domain}'s pixels, {versus}; " + "; ".join(shifts)
+
+
 def verdicts(records: Records) -> dict[str, str]:
     """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
     out: dict[str, str] = {f"ch03_ladder_g_{domain}": markov_verdict(records, domain) for domain in ("grid2d", "taxi")}
@@ -337,6 +352,11 @@ def verdicts(records: Records) -> dict[str, str]:
             out[f"ch03_ladder_d_{domain}"] = (
                 f"on {domain}'s pixels, with our data {both['ours']}; with the {ref} protocol's data "
                 f"{both[ref]}; " + _shift(change, "the protocol moves ACF's diag") + share)
+
+        # Rung (b) where it trains both methods: the CNN encoder against the MLP of rung (d).
+        cnn = _ladder.ladder().get(_name("b", domain, "cnn"))
+        if cnn is not None and len(cnn.methods) > 1:
+            out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
 
         # Which single change closes the most of the gap?
         if gap is None:

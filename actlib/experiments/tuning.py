@@ -101,7 +101,7 @@ from actlib.experiments.factorization import (
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "main"]
+           "TRIALS", "finished_trials", "tuned_cell", "StudyData", "SegmentTrainer", "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
 TUNING_SEED = 0
@@ -374,7 +374,7 @@ def _load(path: Path, name: str):
 # Training in segments
 # ---------------------------------------------------------------------------------------------
 
-class _Trainer:
+class SegmentTrainer:
     """:func:`actlib.train.fit`'s training of one seed, advanced step by step to report scores.
 
     The same initialisation, optimiser (AdamW), minibatches and per-step keys as
@@ -438,7 +438,7 @@ class _Trainer:
 # The search
 # ---------------------------------------------------------------------------------------------
 
-class _Data:
+class StudyData:
     """A study's training data (``data_seed``) and validation data (``data_seed + 2``)."""
 
     def __init__(self, spec: StudySpec):
@@ -469,7 +469,7 @@ def _trial_cell(spec: StudySpec, overrides: Mapping[str, Any]) -> FactorizationC
                      n_train=spec.n_train, n_eval=spec.n_eval, **overrides)
 
 
-def _objective(trial, spec: StudySpec, data: _Data) -> float:
+def _objective(trial, spec: StudySpec, data: StudyData) -> float:
     """Train and score one sampled configuration; raises ``optuna.TrialPruned`` when pruned."""
     import optuna
 
@@ -482,7 +482,7 @@ def _objective(trial, spec: StudySpec, data: _Data) -> float:
     method = METHODS[spec.method](n_factors(spec.domain), data.n_actions, data.train.obs.shape[1:],
                                   input_mean=data.input_mean, **dict(cell.method_config))
     batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
-    trainer = _Trainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
+    trainer = SegmentTrainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
                        learning_rate=cell.learning_rate,
                        execution=training_execution(method, data.train.obs.shape[1:]))
     chunk = math.gcd(*spec.report_steps, spec.steps)
@@ -569,7 +569,7 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
         data = None
         while (done := _finished(study)) < trials:
             if data is None:
-                data = _Data(spec)
+                data = StudyData(spec)
             sampler = optuna.samplers.RandomSampler(seed=slot_seed(spec.seed, done))
             study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
             trial = study.ask()

@@ -2,7 +2,9 @@
 
 Nothing here trains. The searches are the Optuna journals of :mod:`actlib.experiments.tuning`
 (``data/tuning/``); the tuned runs are the stored results ``ch3_<domain>_<method>_tuned``
-(:mod:`actlib.experiments.chapter3`), read only when current (:func:`actlib.results.lookup`).
+(:mod:`actlib.experiments.chapter3`), read only when current (:func:`actlib.results.lookup`), and
+where a pick's validation learning curve plateaus past the search's budget, the run at the plateau
+(``ch3_<domain>_<method>_tuned_plateau``, :func:`actlib.experiments.learning_curves.plateau_cell`).
 
 Verdict rule (the one of :func:`actlib.experiments.ladder_report.compare`): tuned ACF *beats* a
 tuned baseline when every ACF seed's mean diagonal R² on the reported evaluation set is above
@@ -28,7 +30,7 @@ from actlib.experiments.tuning import (
 )
 from actlib.results import lookup
 
-__all__ = ["tuned_diags", "search_rows", "verdicts", "pick_against_seeds"]
+__all__ = ["tuned_diags", "budget_diags", "search_rows", "verdicts", "budget_verdicts", "pick_against_seeds"]
 
 
 def _seed_diags(values: dict[str, Any] | None) -> list[float] | None:
@@ -40,6 +42,20 @@ def tuned_diags(domain: str, method: str) -> list[float] | None:
     or the run is not stored with the search's current pick)."""
     cell = tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
     return None if cell is None else _seed_diags(lookup(cell, "full").values)
+
+
+def budget_diags(domain: str, method: str) -> tuple[int, list[float]] | None:
+    """``(steps, per-seed diags)`` of the tuned run at the budget the pick's learning curve
+    justifies: the plateau run where the curve plateaus past the search's budget, else the tuned
+    run itself. None while the curve or that run is not stored (current)."""
+    from actlib.experiments import learning_curves
+
+    if learning_curves.stored_curve(domain, method) is None:
+        return None
+    cell = learning_curves.plateau_cell(domain, method, TUNED_SEEDS) or tuned_cell(method, domain, TUNED_SEEDS,
+                                                                                    mode=TUNED_MODE)
+    diags = None if cell is None else _seed_diags(lookup(cell, "full").values)
+    return None if diags is None else (cell.steps, diags)
 
 
 def _fmt(values: Sequence[float] | None) -> str | None:
@@ -90,6 +106,23 @@ def verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") 
         thesis = TABLE_3_2["acf"][domain]["diag"][0]
         out[domain] = (f"tuned ACF reaches a mean diagonal R² of {_fmt(acf)} and tuned {_NAMES[baseline]} "
                        f"{_fmt(other)}: ACF {_VERB[compare(acf, other)]} it (the thesis's ACF: {thesis:.3f})")
+    return out
+
+
+def budget_verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") -> dict[str, str]:
+    """``{domain: sentence}``: tuned ACF against the tuned ``baseline``, each trained to the later
+    of the search's budget and its own validation curve's plateau (:func:`budget_diags`), where
+    both are stored."""
+    out = {}
+    for domain in domains:
+        acf, other = budget_diags(domain, "acf"), budget_diags(domain, baseline)
+        if acf is None or other is None:
+            continue
+        thesis = TABLE_3_2["acf"][domain]["diag"][0]
+        out[domain] = (f"each trained to the later of the search's budget and its validation curve's plateau "
+                       f"({acf[0]:,} steps for ACF, {other[0]:,} for {_NAMES[baseline]}), tuned ACF reaches a mean diagonal R² of "
+                       f"{_fmt(acf[1])} and tuned {_NAMES[baseline]} {_fmt(other[1])}: ACF "
+                       f"{_VERB[compare(acf[1], other[1])]} it (the thesis's ACF: {thesis:.3f})")
     return out
 
 

@@ -47,11 +47,15 @@ class MLPEncoder(nn.Module):
 
 class CNNEncoder(nn.Module):
     """``[N, H, W, C] -> [N, latent_dim]``: strided 3x3 convolutions, then an MLP (``input_mean``
-    as in :class:`MLPEncoder`, flattened or ``[H, W, C]``)."""
+    as in :class:`MLPEncoder`, flattened or ``[H, W, C]``).
+
+    The default stack (16, 32, 32 channels, each of stride 2: a 48 x 48 frame becomes 6 x 6 x 32)
+    is CAMP's. A wider one (32, 32, 64 with strides 2, 2, 1) took 3.1x as long per gradient on
+    256 DoorKey frames on one CPU core (0.80 s against 0.26 s; the MLP encoder: 0.075 s)."""
 
     latent_dim: int
-    channels: Sequence[int] = (32, 32, 64)
-    strides: Sequence[int] = (2, 2, 1)
+    channels: Sequence[int] = (16, 32, 32)
+    strides: Sequence[int] = (2, 2, 2)
     hidden: Sequence[int] = (256,)
     bounded: bool = True
     input_mean: Any = None

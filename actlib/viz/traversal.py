@@ -108,9 +108,15 @@ def nearest_observations(z: np.ndarray, obs: np.ndarray, latent: int, value: flo
 
 
 def _distinct(obs: np.ndarray) -> np.ndarray:
-    """Indices of the first occurrence of each distinct observation, in data order."""
-    _, first = np.unique(obs.reshape(len(obs), -1), axis=0, return_index=True)
-    return np.sort(first)
+    """Indices of the first occurrence of each distinct (byte-identical) observation, in data order.
+
+    One dictionary pass over the rows' bytes: ``np.unique(..., axis=0)`` sorted 5,000 Taxi frames
+    of 6,912 values in about 0.5 s, once per traversal frame (30 s for a slider's 54 frames)."""
+    flat = np.ascontiguousarray(obs.reshape(len(obs), -1))
+    first: dict[bytes, int] = {}
+    for i, row in enumerate(flat):
+        first.setdefault(row.tobytes(), i)
+    return np.fromiter(first.values(), dtype=np.intp, count=len(first))
 
 
 def _row_png(images: np.ndarray, *, gap: int = 2) -> bytes:
