@@ -90,3 +90,19 @@ def test_private_names_stay_inside_their_package():
 def test_one_version():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert project["version"] == actlib.__version__
+
+
+def test_no_module_imports_its_own_package_even_lazily():
+    """A module that imports its package's ``__init__`` (inside a function to dodge the import
+    order) closes a circle with the ``__init__`` that imports it: ``actlib.envs.collect`` needs
+    ``make``, so it imports :mod:`actlib.envs.registry`, not :mod:`actlib.envs`."""
+    upward = []
+    for module, path in MODULES.items():
+        if path.name == "__init__.py":
+            continue
+        package = _package(module)
+        for target, name in _imports(path, top_level=False):
+            ancestor = target in MODULES and MODULES[target].name == "__init__.py" and target != "actlib"
+            if ancestor and (package == target or package.startswith(target + ".")):
+                upward.append(f"{module} imports {name or target} from {target}")
+    assert upward == []

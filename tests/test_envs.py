@@ -396,8 +396,9 @@ def test_describe_reads_factors_and_actions_from_the_class():
 
 def test_the_how_to_use_example_registers_an_environment_every_run_accepts(capsys, monkeypatch):
     from actlib import envs
+    from actlib.envs import registry
 
-    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))  # leave the registry as it was
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # leave the registry as it was
     exec(compile(_how_to_use_example(), "how_to_use.md", "exec"), {"__name__": "how_to_use"})
     name, diag = capsys.readouterr().out.split(" ", 1)
     assert name == "ch3_two_switches_acf" and 0.0 <= float(diag.strip("[]\n").split(",")[0]) <= 1.0
@@ -407,8 +408,9 @@ def test_the_how_to_use_example_registers_an_environment_every_run_accepts(capsy
 
 def test_register_refuses_bad_input_naming_it(monkeypatch):
     from actlib import envs
+    from actlib.envs import registry
 
-    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
     with pytest.raises(ValueError, match="taken"):
         envs.register("taxi", envs.Taxi)
     with pytest.raises(TypeError, match="BatchEnv"):

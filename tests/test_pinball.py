@@ -11,6 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 from actlib.envs import pinball as pb
 from actlib.envs.options import OptionTransitions
+from actlib.envs.pinball import geometry as pinball_geometry
+from actlib.envs.pinball import options as pinball_options
 
 
 @functools.cache
@@ -153,7 +155,7 @@ def test_segment_distance_matches_brute_force():
     t = np.linspace(0, 1, 801)
     for i in range(60):
         pts = p0[i] + t[:, None] * (p1[i] - p0[i])
-        _, d2 = pb._point_edge_closest(pts, _layout("pinball_hard_single"))
+        _, d2 = pinball_geometry._point_edge_closest(pts, _layout("pinball_hard_single"))
         brute = np.where(pb.point_in_obstacle(pts, _layout("pinball_hard_single")), 0.0, np.sqrt(d2.min(axis=1))).min()
         spacing = np.linalg.norm(p1[i] - p0[i]) / 800
         assert exact[i] <= brute + 1e-12
@@ -216,14 +218,14 @@ def test_execute_option_in_env_and_reward_is_discounted_sum():
     env2 = pb.make_pinball("rlpy_pinball_empty", gamma=0.9, noise_std=0.0)
     env2.reset(seed=0, options={"state": (0.5, 0.5, 0.0, 0.0)})
     cfg = env2.option_config
-    pid = pb._pid_init(pb.option_targets(env2.state[None].astype(float), np.array([2]), cfg))
+    pid = pinball_options._pid_init(pb.option_targets(env2.state[None].astype(float), np.array([2]), cfg))
     total, k = 0.0, 0
     while True:
-        a, pid = pb._pid_act(pid, env2._state[None], cfg)
+        a, pid = pinball_options._pid_act(pid, env2._state[None], cfg)
         _, r, *_ = env2.step(a[0])
         total += 0.9**k * r
         k += 1
-        if pb._option_done(env2._state[None], pid.target, cfg)[0]:
+        if pinball_options._option_done(env2._state[None], pid.target, cfg)[0]:
             break
     assert k == info["duration"] and total == pytest.approx(r_gamma)
     assert obs.shape == (32, 32) and obs.dtype == np.float32

@@ -6,13 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from actlib.envs.collect import collect_domain
 from actlib.envs.toy_dbn import (
     DBN_DOMAINS,
     GENERATORS,
     REF_OBS_NOISE,
     REFERENCE_DOMAINS,
     ReferenceToyDBN,
-    collect_domain,
     get_reference_domain,
 )
 from actlib.metrics import baseline_r2

@@ -26,13 +26,38 @@ def test_rows_read_the_committed_searches():
     ([0.4, 0.7, 0.5], [0.6, 0.65, 0.5], "ties with"),
 ])
 def test_verdicts_follow_the_seed_range_rule(monkeypatch, acf, markov, verb):
-    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: {"acf": acf, "markov": markov}[method])
+    monkeypatch.setattr(tuning_report, "tuned_diags",
+                        lambda domain, method: {"acf": acf, "markov": markov}.get(method))
     sentence = tuning_report.verdicts(domains=("taxi",))["taxi"]
-    assert f"ACF {verb} it" in sentence and "n = 3" in sentence and "Markov" in sentence
+    assert f"tuned Markov {tuning_report._fmt(markov)}: ACF {verb} it" in sentence and "n = 3" in sentence
+    assert "GCL" not in sentence  # a baseline without a tuned run is not mentioned
+    assert tuning_report.acf_leads("taxi") is (verb == "beats")
 
 
-def test_no_verdict_without_both_tuned_runs(monkeypatch):
-    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None if method == "markov" else [0.5])
+def test_acf_leads_only_when_it_beats_every_tuned_baseline(monkeypatch):
+    diags = {"acf": [0.6, 0.7], "markov": [0.4, 0.5], "gcl": [0.65, 0.8]}
+    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: diags.get(method))
+    sentence = tuning_report.verdicts(domains=("taxi",))["taxi"]
+    assert "tuned GCL 0.725 (0.650–0.800, n = 2): ACF ties with it" in sentence
+    assert "tuned Markov 0.450 (0.400–0.500, n = 2): ACF beats it" in sentence
+    assert tuning_report.acf_leads("taxi") is False
+    del diags["gcl"]
+    assert tuning_report.acf_leads("taxi") is True
+
+
+def test_budget_verdicts_name_each_methods_budget(monkeypatch):
+    budgets = {"acf": (6000, [0.6, 0.7]), "markov": (3000, [0.4, 0.5])}
+    monkeypatch.setattr(tuning_report, "budget_diags", lambda domain, method: budgets.get(method))
+    sentence = tuning_report.budget_verdicts(domains=("taxi",))["taxi"]
+    assert "(steps: ACF 6,000, Markov 3,000)" in sentence and "ACF beats it" in sentence
+    assert tuning_report.acf_leads("taxi", budgets=True) is True
+
+
+def test_no_verdict_without_acf_and_a_baseline(monkeypatch):
+    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None if method != "acf" else [0.5])
+    assert tuning_report.verdicts(domains=("taxi",)) == {}
+    assert tuning_report.acf_leads("taxi") is None
+    monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None if method == "acf" else [0.5])
     assert tuning_report.verdicts(domains=("taxi",)) == {}
 
 

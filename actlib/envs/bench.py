@@ -17,7 +17,8 @@ import time
 
 import numpy as np
 
-from actlib.envs import ALL_ENV_NAMES, collect, make
+from actlib.envs.collect import collect
+from actlib.envs.registry import ALL_ENV_NAMES, make
 
 
 def bench_collect(name: str, n: int, repeats: int) -> float:

@@ -11,6 +11,9 @@ Layout of the result: episode-major. Transition ``i`` is step ``i % episode_leng
 included). When an episode terminates early (e.g. a Minigrid agent reaching the goal), ``done`` is
 True for that transition and the slot restarts from a fresh reset, which then continues the same
 block of ``episode_length`` transitions.
+
+:func:`collect_domain` collects a toy DBN domain from either generator of
+:mod:`actlib.envs.toy_dbn` (ours, or the one rebuilt from Lachapelle et al.'s ingredients).
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import numpy as np
 from actlib import checks
 from actlib.data import Transitions
 from actlib.envs._base import BatchEnv, merge
+from actlib.envs.registry import make
+from actlib.envs.toy_dbn import REF_EPISODE_LENGTH, ReferenceToyDBN, check_generator, get_domain
 
 Policy = str | Sequence[float] | Callable[[np.random.Generator, np.ndarray], np.ndarray]
 
@@ -77,8 +82,6 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
             observations included) larger than :func:`actlib.checks.max_bytes`, refused before
             they are allocated.
     """
-    from actlib.envs import make
-
     if isinstance(env_name, BatchEnv):
         if env_kwargs:
             raise ValueError("env_kwargs can only be given with an environment name")
@@ -132,3 +135,25 @@ def collect(env_name: str | BatchEnv, n_transitions: int, *, seed: int, policy: 
     return Transitions(obs=flat(obs_all), action=flat(action_all), next_obs=flat(next_all),
                        state=flat(state_all), next_state=flat(next_state_all),
                        reward=flat(reward_all), done=flat(done_all))
+
+
+def collect_domain(domain: str, n_transitions: int, *, seed: int, generator: str = "current",
+                   episode_length: int | None = None, **env_kwargs: Any):
+    """Transitions of toy domain ``domain`` (``"dbn_<name>"`` or ``"<name>"``) from ``generator``.
+
+    ``"current"`` is exactly :func:`actlib.envs.collect` of ``dbn_<name>`` (50-step episodes);
+    ``"reference"`` collects :class:`ReferenceToyDBN` with ``episode_length`` (default 1: each
+    transition from its own ``N(0, I)`` start). Uniform random actions either way. ``env_kwargs``
+    change the domain's parameters (:class:`ToyDBN`: ``rho, c, b, sigma``; :class:`ReferenceToyDBN`:
+    ``step, b, sigma, obs_noise``).
+
+    Returns:
+        :class:`actlib.data.Transitions` (``obs`` ``float32 [N, 16]``, ``state`` ``float32 [N, 4]``).
+    """
+    name = domain.removeprefix("dbn_") if isinstance(domain, str) else domain
+    if check_generator(generator) == "current":
+        get_domain(name)
+        return collect(f"dbn_{name}", n_transitions, seed=seed, episode_length=episode_length, **env_kwargs)
+    env = ReferenceToyDBN(name, **env_kwargs)
+    return collect(env, n_transitions, seed=seed,
+                   episode_length=REF_EPISODE_LENGTH if episode_length is None else episode_length)

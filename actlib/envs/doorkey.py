@@ -55,8 +55,8 @@ import numpy as np
 from minigrid.core.world_object import Door, Key
 from minigrid.envs import DoorKeyEnv
 
+import actlib.envs._minigrid as mg
 from actlib import checks
-from actlib.envs import _minigrid as mg
 from actlib.envs._base import BatchEnv, State, check_frame
 
 # Our action index -> Minigrid's native action (done=6, left=0, right=1, forward=2, pickup=3, toggle=5).

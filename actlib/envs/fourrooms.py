@@ -33,8 +33,8 @@ import gymnasium as gym
 import numpy as np
 from minigrid.envs import FourRoomsEnv
 
+import actlib.envs._minigrid as mg
 from actlib import checks
-from actlib.envs import _minigrid as mg
 from actlib.envs._base import BatchEnv, State, check_frame
 
 GRID = 19

@@ -83,8 +83,8 @@ domains from the ingredients of Lachapelle et al.'s public generator
 0.01, persistence 1 plus ``0.5 sum_j G_z[i,j] sin(s_j (i+3)/pi + i)``, the reference's graph shapes,
 a four-layer orthonormal mixing with per-feature standardisation and ``N(0, 0.01^2)`` observation
 noise; discrete actions with a no-op are kept. :class:`ReferenceToyDBN` is its environment and
-:func:`collect_domain` collects either generator (``generator="current"`` is :func:`collect` of
-``dbn_<name>``, unchanged).
+:func:`actlib.envs.collect.collect_domain` collects either generator (``generator="current"`` is
+:func:`collect` of ``dbn_<name>``, unchanged).
 
 Usage::
 
@@ -130,7 +130,6 @@ __all__ = [
     "get_reference_domain",
     "ReferenceToyDBN",
     "check_generator",
-    "collect_domain",
 ]
 
 K = 4
@@ -673,27 +672,3 @@ def check_generator(generator: str) -> str:
     if generator not in GENERATORS:
         raise ValueError(f"generator must be one of {GENERATORS}; got {generator!r}")
     return generator
-
-
-def collect_domain(domain: str, n_transitions: int, *, seed: int, generator: str = "current",
-                   episode_length: int | None = None, **env_kwargs: Any):
-    """Transitions of toy domain ``domain`` (``"dbn_<name>"`` or ``"<name>"``) from ``generator``.
-
-    ``"current"`` is exactly :func:`actlib.envs.collect` of ``dbn_<name>`` (50-step episodes);
-    ``"reference"`` collects :class:`ReferenceToyDBN` with ``episode_length`` (default 1: each
-    transition from its own ``N(0, I)`` start). Uniform random actions either way. ``env_kwargs``
-    change the domain's parameters (:class:`ToyDBN`: ``rho, c, b, sigma``; :class:`ReferenceToyDBN`:
-    ``step, b, sigma, obs_noise``).
-
-    Returns:
-        :class:`actlib.data.Transitions` (``obs`` ``float32 [N, 16]``, ``state`` ``float32 [N, 4]``).
-    """
-    from actlib.envs.collect import collect
-
-    name = domain.removeprefix("dbn_") if isinstance(domain, str) else domain
-    if check_generator(generator) == "current":
-        get_domain(name)
-        return collect(f"dbn_{name}", n_transitions, seed=seed, episode_length=episode_length, **env_kwargs)
-    env = ReferenceToyDBN(name, **env_kwargs)
-    return collect(env, n_transitions, seed=seed,
-                   episode_length=REF_EPISODE_LENGTH if episode_length is None else episode_length)

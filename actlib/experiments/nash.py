@@ -167,10 +167,10 @@ def make_nash_cell(domain: str, *, mode: Mode | None = None, variants: Sequence[
 def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
     """Phase 1: :func:`~actlib.experiments.factorization.train_cell` on the current generator; on
     another, the same steps (data, method, ``fit``, subset of ``n_signal`` training transitions) with
-    the data of :func:`actlib.envs.toy_dbn.collect_domain`."""
+    the data of :func:`actlib.envs.collect.collect_domain`."""
     if cell.generator == "current" and not cell.domain_overrides:
         return train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
-    from actlib.envs.toy_dbn import collect_domain
+    from actlib.envs.collect import collect_domain
     from actlib.methods.acf import observation_mean
     from actlib.train import fit
 

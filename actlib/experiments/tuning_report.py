@@ -30,7 +30,8 @@ from actlib.experiments.tuning import (
 )
 from actlib.results import lookup
 
-__all__ = ["tuned_diags", "budget_diags", "search_rows", "verdicts", "budget_verdicts", "pick_against_seeds"]
+__all__ = ["BASELINES", "tuned_diags", "budget_diags", "search_rows", "verdicts", "budget_verdicts", "acf_leads",
+           "pick_against_seeds"]
 
 
 def _seed_diags(values: dict[str, Any] | None) -> list[float] | None:
@@ -95,35 +96,57 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
     return rows
 
 
-def verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") -> dict[str, str]:
-    """``{domain: sentence}``: tuned ACF against the tuned ``baseline`` on the reported data, for
-    every domain where both tuned runs are stored (the module docstring's rule)."""
+#: The baselines tuned ACF is compared with, in Table 3.2's order.
+BASELINES = ("gcl", "markov", "dms", "vae")
+
+
+def _comparisons(domain: str, diags_of) -> tuple[list[float], dict[str, list[float]]] | None:
+    """ACF's per-seed diags and every stored baseline's on ``domain`` (``diags_of(domain, method)``
+    gives a list or None), or None without ACF or without any baseline."""
+    acf = diags_of(domain, "acf")
+    others = {m: d for m in BASELINES if (d := diags_of(domain, m)) is not None}
+    return None if acf is None or not others else (acf, others)
+
+
+def _sentence(acf: list[float], others: dict[str, list[float]], domain: str) -> str:
+    thesis = TABLE_3_2["acf"][domain]["diag"][0]
+    against = "; ".join(f"tuned {_NAMES[m]} {_fmt(d)}: ACF {_VERB[compare(acf, d)]} it" for m, d in others.items())
+    return f"tuned ACF reaches a mean diagonal R² of {_fmt(acf)} against the thesis's {thesis:.3f}; {against}"
+
+
+def verdicts(domains: Sequence[str] = tuple(DOMAINS)) -> dict[str, str]:
+    """``{domain: sentence}``: tuned ACF against every tuned baseline stored, on the reported data
+    at the search's budget, for every domain where ACF and at least one baseline are stored (the
+    module docstring's rule)."""
     out = {}
     for domain in domains:
-        acf, other = tuned_diags(domain, "acf"), tuned_diags(domain, baseline)
-        if acf is None or other is None:
-            continue
-        thesis = TABLE_3_2["acf"][domain]["diag"][0]
-        out[domain] = (f"tuned ACF reaches a mean diagonal R² of {_fmt(acf)} and tuned {_NAMES[baseline]} "
-                       f"{_fmt(other)}: ACF {_VERB[compare(acf, other)]} it (the thesis's ACF: {thesis:.3f})")
+        found = _comparisons(domain, tuned_diags)
+        if found is not None:
+            out[domain] = _sentence(*found, domain)
     return out
 
 
-def budget_verdicts(domains: Sequence[str] = tuple(DOMAINS), baseline: str = "markov") -> dict[str, str]:
-    """``{domain: sentence}``: tuned ACF against the tuned ``baseline``, each trained to the later
-    of the search's budget and its own validation curve's plateau (:func:`budget_diags`), where
-    both are stored."""
+def budget_verdicts(domains: Sequence[str] = tuple(DOMAINS)) -> dict[str, str]:
+    """``{domain: sentence}``: as :func:`verdicts`, with each method trained to the later of the
+    search's budget and its own validation curve's plateau (:func:`budget_diags`)."""
     out = {}
     for domain in domains:
-        acf, other = budget_diags(domain, "acf"), budget_diags(domain, baseline)
-        if acf is None or other is None:
-            continue
-        thesis = TABLE_3_2["acf"][domain]["diag"][0]
-        out[domain] = (f"each trained to the later of the search's budget and its validation curve's plateau "
-                       f"({acf[0]:,} steps for ACF, {other[0]:,} for {_NAMES[baseline]}), tuned ACF reaches a mean diagonal R² of "
-                       f"{_fmt(acf[1])} and tuned {_NAMES[baseline]} {_fmt(other[1])}: ACF "
-                       f"{_VERB[compare(acf[1], other[1])]} it (the thesis's ACF: {thesis:.3f})")
+        budgets = {m: b for m in ("acf", *BASELINES) if (b := budget_diags(domain, m)) is not None}
+        found = _comparisons(domain, lambda d, m, budgets=budgets: budgets[m][1] if m in budgets else None)
+        if found is not None:
+            steps = ", ".join(f"{_NAMES[m]} {budgets[m][0]:,}" for m in budgets)
+            out[domain] = (f"each trained to the later of the search's budget and its validation curve's plateau "
+                           f"(steps: {steps}), " + _sentence(*found, domain))
     return out
+
+
+def acf_leads(domain: str, *, budgets: bool = False) -> bool | None:
+    """Whether tuned ACF beats every stored tuned baseline on ``domain`` (every ACF seed above
+    every baseline seed), at the search's budget or (``budgets``) at the curves' budgets; None
+    when ACF or every baseline is missing."""
+    diags_of = (lambda d, m: (b := budget_diags(d, m)) and b[1]) if budgets else tuned_diags
+    found = _comparisons(domain, lambda d, m: diags_of(d, m) or None)
+    return None if found is None else all(compare(found[0], d) == "beats" for d in found[1].values())
 
 
 def pick_against_seeds(domain: str, method: str) -> str | None:

@@ -60,6 +60,27 @@ def _run_all(page, name: str) -> list[str]:
     return problems
 
 
+def _check_page(page, base: str, name: str, *, run: bool) -> list[str]:
+    """Open ``name`` in ``page`` and return what is wrong with it (module docstring)."""
+    problems = []
+    page.goto(_chapter_url(base, name))
+    page.wait_for_selector(".jp-NotebookPanel:not(.lm-mod-hidden), .jp-FileEditor:not(.lm-mod-hidden)",
+                           timeout=120_000)
+    page.wait_for_selector(".jp-Notebook-ExecutionIndicator[data-status='idle'], "
+                           ".jp-FileEditor:not(.lm-mod-hidden)", timeout=120_000)
+    time.sleep(3)  # let the kernel's info reach the model
+    notebook = page.query_selector(".jp-NotebookPanel:not(.lm-mod-hidden)") is not None
+    if not notebook:
+        problems.append(f"{name}: opened as text, not as a notebook")
+    elif page.get_by_text(re.compile(r"^About this (chapter|appendix)$")).count() == 0:
+        problems.append(f"{name}: its 'About this chapter' admonition is not rendered")
+    if page.query_selector(".lm-TabBar-tab.jp-mod-current.jp-mod-dirty") is not None:
+        problems.append(f"{name}: marked modified right after opening")
+    if run and notebook:
+        problems += _run_all(page, name)
+    return problems
+
+
 def check(base: str, names: list[str], *, run: bool = False) -> list[str]:
     from playwright.sync_api import sync_playwright
 
@@ -70,23 +91,18 @@ def check(base: str, names: list[str], *, run: bool = False) -> list[str]:
         browser = p.chromium.launch(executable_path=os.environ.get("CHROMIUM", "/usr/bin/chromium"),
                                     args=["--no-sandbox"])
         for name in names:
+            source = ROOT / "chapters" / name
+            original = source.read_bytes() if source.is_file() else None
             page = browser.new_page(viewport={"width": 1280, "height": 900})
-            page.goto(_chapter_url(base, name))
-            page.wait_for_selector(".jp-NotebookPanel:not(.lm-mod-hidden), .jp-FileEditor:not(.lm-mod-hidden)",
-                                   timeout=120_000)
-            page.wait_for_selector(".jp-Notebook-ExecutionIndicator[data-status='idle'], "
-                                   ".jp-FileEditor:not(.lm-mod-hidden)", timeout=120_000)
-            time.sleep(3)  # let the kernel's info reach the model
-            if page.query_selector(".jp-NotebookPanel:not(.lm-mod-hidden)") is None:
-                problems.append(f"{name}: opened as text, not as a notebook")
-            elif page.get_by_text(re.compile(r"^About this (chapter|appendix)$")).count() == 0:
-                problems.append(f"{name}: its 'About this chapter' admonition is not rendered")
-            if page.query_selector(".lm-TabBar-tab.jp-mod-current.jp-mod-dirty") is not None:
-                problems.append(f"{name}: marked modified right after opening")
-            if run and page.query_selector(".jp-NotebookPanel:not(.lm-mod-hidden)") is not None:
-                problems += _run_all(page, name)
-            page.screenshot(path=str(shots / f"{Path(name).stem}.png"))
-            page.close()
+            try:
+                problems += _check_page(page, base, name, run=run)
+                page.screenshot(path=str(shots / f"{Path(name).stem}.png"))
+            finally:
+                page.close()
+                # JupyterLab autosaves a running notebook (every 2 minutes), which rewrites the
+                # chapter's header through Jupytext: put the chapter back as it was
+                if original is not None and source.read_bytes() != original:
+                    source.write_bytes(original)
         browser.close()
     return problems
 
