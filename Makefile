@@ -5,6 +5,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cat requirements.txt pyproject.toml | cksum | cut -d' ' -f1)
 
 export ACTBOOK_MODE ?= quick
+# pytest-xdist workers of `make test` (one per core; a test file or chapter runs whole on one worker,
+# and XLA runs single-threaded in each unless XLA_FLAGS says otherwise)
+TEST_WORKERS ?= 2
 export PATH := $(abspath $(BIN)):$(PATH)
 
 .PHONY: install assets book test unit chapters notebooks lab bench profile clean
@@ -28,8 +31,9 @@ book: install
 ## Run every unit test and execute every chapter (nbmake), then print chapter times.
 test: install notebooks
 	$(BIN)/python tools/check_assets.py
-	status=0; $(BIN)/python -m pytest tests build/notebooks --nbmake --nbmake-timeout=900 --overwrite \
-	  --junitxml=build/test-results.xml || status=$$?; \
+	status=0; XLA_FLAGS="$${XLA_FLAGS:---xla_cpu_multi_thread_eigen=false}" \
+	  $(BIN)/python -m pytest tests build/notebooks --nbmake --nbmake-timeout=900 --overwrite \
+	  -n $(TEST_WORKERS) --dist loadfile --junitxml=build/test-results.xml || status=$$?; \
 	$(BIN)/python tools/chapter_times.py build/test-results.xml; exit $$status
 
 unit: install
