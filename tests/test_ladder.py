@@ -276,3 +276,43 @@ def test_cnn_verdict_reads_both_methods_against_the_mlp_encoder():
     assert "moves ACF's diag against the MLP encoder by +0.310 (one seed, no spread)" in text
     assert "moves Markov's diag against the MLP encoder by +0.090 (one seed, no spread)" in text
     assert "(b) cnn" in report.verdicts(records)["ch03_ladder_gap_doorkey"]
+
+
+def test_the_probe_learns_the_factors_it_is_given_and_its_rung_keeps_acf_s_budget(tmp_path, monkeypatch):
+    """Rung (h): ACF's encoder trained on the true factors of rung (a)'s mixing, a task it can
+    solve, recovers them; the rung's cell is ACF's quick cell with the probe's encoder fields."""
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
+    budget = (("n_train", 2000), ("n_eval", 1000), ("steps", 400))
+    rung = ladder.Rung("h", "taxi", "supervised", inputs="mixed_factors", seeds=(0,),
+                       methods=((ladder.PROBE, ()),), budget=budget)
+    acf = ladder.Rung("d", "taxi", "ours", seeds=(0,), budget=budget).cell("acf")
+    probe = rung.cell(ladder.PROBE)
+    assert (probe.n_train, probe.steps, probe.batch_size, probe.learning_rate, probe.data_seed) == (
+        acf.n_train, acf.steps, acf.batch_size, acf.learning_rate, acf.data_seed)
+    assert dict(probe.method_config) == {"encoder": "mlp", "encoder_hidden": (256, 256)}
+    assert rung.as_config()["cells"][ladder.PROBE]["method"] == ladder.PROBE
+    row = ladder.run_rung(rung)["methods"][ladder.PROBE]["per_seed"][0]
+    assert row["diag"] > 0.8 and row["final_loss"] < 0.1
+    with pytest.raises(ValueError, match="unknown method"):
+        ladder.Rung("h", "taxi", "x", methods=(("oracle", ()),))
+
+
+def test_ceiling_verdict_says_whether_the_probe_reaches_the_thesis():
+    from actlib.experiments import ladder_report as report
+    from actlib.experiments.thesis_numbers import TABLE_3_2
+
+    records = {name: None for name in ladder.ladder()}
+    assert "not yet run" in report.ceiling_verdict(records, "taxi")
+    thesis = TABLE_3_2["acf"]["taxi"]["diag"][0]
+    probe = _record([0.1])
+    probe["values"]["methods"] = {ladder.PROBE: probe["values"]["methods"]["acf"]}
+    probe["values"]["methods"][ladder.PROBE]["per_seed"] = [
+        {"seed": s, "diag": thesis + 0.1, "r2_aligned": np.diag([0.9, 0.9, 0.9, 0.9, 0.9, 0.2]).tolist()}
+        for s in (0, 1)]
+    records.update(ch3_ladder_h_taxi_supervised=probe, ch3_ladder_d_taxi_ours=_record([0.40, 0.37], [0.39, 0.44]))
+    text = report.verdicts(records)["ch03_ladder_h_taxi"]
+    assert "ACF 0.400/0.370; Markov 0.390/0.440" in text and "but not goal" in text
+    assert "what falls short is what the objectives make it learn" in text
+    for row in probe["values"]["methods"][ladder.PROBE]["per_seed"]:
+        row["diag"] = thesis - 0.2
+    assert "perception bounds every objective" in report.ceiling_verdict(records, "taxi")

@@ -18,6 +18,9 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   more without perception.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
+* (h) the encoder's ceiling (DoorKey and Taxi): ACF's encoder trained with the true factors as
+  targets (:mod:`actlib.methods.supervised`, method name ``"supervised"``) on rung (d)'s data at
+  the same budget: how much of each factor that encoder can read off these images at all.
 * (g) the Markov baseline's own settings, one at a time (Grid2D and Taxi): ``tanh`` latents
   against a linear output (a bounded box has preferred axes, a linear latent space has none),
   the smoothness term off (the MSA authors' gridworld default), and on Grid2D the authors'
@@ -62,6 +65,7 @@ from actlib.experiments.factorization import (
     summarise,
     training_execution,
 )
+from actlib.methods.supervised import SupervisedConfig, supervised
 
 __all__ = ["RUNG_TITLES", "PROTOCOLS", "REFERENCE_PROTOCOL", "MIXING_WIDTH_PER_FACTOR", "MIXING_DEPTH",
            "Protocol", "Rung", "ladder", "collect_protocol", "mixed_inputs", "cell_mean_r2", "marginals",
@@ -76,7 +80,12 @@ RUNG_TITLES: dict[str, str] = {
     "e": "latent noise and λ weights",
     "f": "the two readings of ζ",
     "g": "the Markov baseline's settings",
+    "h": "the encoder's ceiling: trained on the true factors",
 }
+#: The probe of rung (h): ACF's encoder regressing the true factors (not a method of Table 3.2).
+PROBE = "supervised"
+#: The probe's encoder settings: those of the ACF cell it is compared with.
+_PROBE_FIELDS = ("encoder", "encoder_hidden")
 #: The observation of rung (a) is ``4 K`` wide (as the toy DBN's 16 for K = 4) and 3 layers deep.
 MIXING_WIDTH_PER_FACTOR = 4
 MIXING_DEPTH = 3
@@ -154,8 +163,8 @@ class Rung:
         if not self.seeds:
             raise ValueError("seeds must name at least one seed")
         for method, _ in self.methods:
-            if method not in METHODS:
-                raise ValueError(f"methods: unknown method {method!r}; known: {sorted(METHODS)}")
+            if method not in METHODS and method != PROBE:
+                raise ValueError(f"methods: unknown method {method!r}; known: {sorted(METHODS)} and {PROBE!r}")
         unknown = set(dict(self.budget)) - set(_BUDGET_FIELDS)
         if unknown:
             raise ValueError(f"budget: unknown fields {sorted(unknown)}; allowed: {_BUDGET_FIELDS}")
@@ -165,11 +174,21 @@ class Rung:
         return f"ch3_ladder_{self.rung}_{self.domain}_{self.variant}"
 
     def cell(self, method: str) -> FactorizationCell:
-        """The quick-mode Table 3.2 cell of ``method`` with this rung's overrides and seeds."""
+        """The quick-mode Table 3.2 cell of ``method`` with this rung's overrides and seeds (for
+        the probe, ACF's cell: its data, budget and encoder settings)."""
         overrides = dict(dict(self.methods)[method])
-        cell = make_cell(self.domain, method, mode="quick", seeds=self.seeds, **dict(self.budget))
-        return dataclasses.replace(cell, method_config=tuple(sorted({**dict(cell.method_config),
-                                                                     **overrides}.items())))
+        cell = make_cell(self.domain, "acf" if method == PROBE else method, mode="quick", seeds=self.seeds,
+                         **dict(self.budget))
+        config = {**dict(cell.method_config), **overrides}
+        if method == PROBE:
+            defaults = dataclasses.asdict(SupervisedConfig(n_factors(self.domain)))
+            config = {k: config.get(k, defaults[k]) for k in _PROBE_FIELDS}
+        return dataclasses.replace(cell, method_config=tuple(sorted(config.items())))
+
+    def method_config(self, method: str) -> dict[str, Any]:
+        """The JSON-ready cell of ``method`` (the probe's says ``"method": "supervised"``)."""
+        config = self.cell(method).as_config()
+        return {**config, "method": PROBE} if method == PROBE else config
 
     def as_config(self) -> dict[str, Any]:
         protocol = PROTOCOLS[self.domain][self.protocol]
@@ -177,7 +196,7 @@ class Rung:
                   "protocol": {"name": self.protocol, "env": dict(protocol.env),
                                "episode_length": protocol.episode_length},
                   "seeds": list(self.seeds),
-                  "cells": {method: self.cell(method).as_config() for method, _ in self.methods}}
+                  "cells": {method: self.method_config(method) for method, _ in self.methods}}
         if self.inputs == "mixed_factors":
             config["mixing"] = {"width_per_factor": MIXING_WIDTH_PER_FACTOR, "depth": MIXING_DEPTH}
         return config
@@ -209,6 +228,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     cnn = (("encoder", "cnn"),)
     rungs.append(Rung("b", "doorkey", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
+    for domain in ("doorkey", "taxi"):
+        rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))
     markov_only = {
         "unbounded": ((("encoder_bounded", False),), ()),
         "no_smooth": ((("lambda_smooth", 0.0),), ()),
@@ -356,9 +377,15 @@ def run_rung(rung: Rung, *, progress: bool = False) -> dict[str, Any]:
     n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
     for method_name, _ in rung.methods:
         cell = rung.cell(method_name)
-        method = METHODS[method_name](n_factors(rung.domain), n_actions, train.obs.shape[1:],
-                                      input_mean=observation_mean(train.obs), **dict(cell.method_config))
-        data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
+        if method_name == PROBE:
+            method = supervised(SupervisedConfig(n_factors(rung.domain), **dict(cell.method_config)),
+                                train.obs.shape[1:], state_low=train.state.min(0), state_high=train.state.max(0),
+                                input_mean=observation_mean(train.obs))
+            data = {"obs": train.obs, "state": train.state.astype(np.float32)}
+        else:
+            method = METHODS[method_name](n_factors(rung.domain), n_actions, train.obs.shape[1:],
+                                          input_mean=observation_mean(train.obs), **dict(cell.method_config))
+            data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
         result = fit(method.loss, method.init, data, steps=cell.steps, batch_size=cell.batch_size,
                      seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
                      desc=f"{rung.name} {method_name}", **training_execution(method, train.obs.shape[1:]))

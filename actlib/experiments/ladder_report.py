@@ -32,7 +32,7 @@ from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
 __all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
-           "markov_verdict", "cnn_verdict", "verdicts"]
+           "markov_verdict", "cnn_verdict", "ceiling_verdict", "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
 
@@ -298,6 +298,29 @@ def cnn_verdict(records: Records, domain: str) -> str:
     return f"with a CNN encoder on {domain}'s pixels, {versus}; " + "; ".join(shifts)
 
 
+def ceiling_verdict(records: Records, domain: str) -> str:
+    """Rung (h) on ``domain``: the encoder trained on the true factors (the probe) against ACF and
+    Markov of rung (d) on the same data, and against the thesis's ACF; the factors it recovers."""
+    name = _name("h", domain, _ladder.PROBE)
+    probe = diag_seeds(records, name, _ladder.PROBE)
+    if probe is None:
+        return f"rung (h) on {domain} (ACF's encoder trained on the true factors) is not yet run"
+    thesis = TABLE_3_2["acf"][domain]["diag"][0]
+    reference = _name("d", domain, "ours")
+    others = [f"{label} {_fmt(d)}" for label, d in (("ACF", diag_seeds(records, reference)),
+                                                     ("Markov", diag_seeds(records, reference, "markov"))) if d]
+    found = recovered(records, name, _ladder.PROBE) or []
+    missed = [f for f in records[name]["values"]["data"]["factor_names"] if f not in found]
+    text = (f"trained with {domain}'s true factors as its targets, ACF's encoder reaches a diag of {_fmt(probe)} "
+            f"on the same pixels, data and budget (" + "; ".join([*others, f"the thesis's ACF {thesis:.3f}"])
+            + f"), recovering {', '.join(found) or 'no factor'}" + (f" but not {', '.join(missed)}" if missed else ""))
+    if min(probe) >= thesis:
+        return text + ("; so these images show this encoder enough of the factors for the thesis's score, and "
+                       "what falls short is what the objectives make it learn")
+    return text + ("; so even with the answers as targets this encoder does not reach the thesis's score from "
+                   "these images at this budget: perception bounds every objective trained this way")
+
+
 def verdicts(records: Records) -> dict[str, str]:
     """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
     out: dict[str, str] = {f"ch03_ladder_g_{domain}": markov_verdict(records, domain) for domain in ("grid2d", "taxi")}
@@ -357,6 +380,8 @@ def verdicts(records: Records) -> dict[str, str]:
         cnn = _ladder.ladder().get(_name("b", domain, "cnn"))
         if cnn is not None and len(cnn.methods) > 1:
             out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
+
+        out[f"ch03_ladder_h_{domain}"] = ceiling_verdict(records, domain)
 
         # Which single change closes the most of the gap?
         if gap is None:
