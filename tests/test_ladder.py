@@ -194,6 +194,13 @@ def test_report_lists_the_factors_recovered_in_every_seed():
     assert report.recovered({"x": record}, "x", "markov") is None
 
 
+def _probe_record(diags):
+    """A stored rung (h): the probe's seeds (the factor names of ``_record``)."""
+    record = _record(diags)
+    record["values"]["methods"] = {ladder.PROBE: record["values"]["methods"]["acf"]}
+    return record
+
+
 def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     from actlib.experiments import ladder_report as report
 
@@ -201,6 +208,11 @@ def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     records.update(ch3_ladder_a_doorkey_ours=_record([0.47, 0.48], [0.35, 0.36]),
                    ch3_ladder_d_doorkey_ours=_record([0.17, 0.18], [0.20, 0.21]))
     assert "the gap is in perception" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+    # rung (h) splits perception: the encoder taught the true factors reaches the thesis's 0.494, or not
+    records["ch3_ladder_h_doorkey_supervised"] = _probe_record([0.98, 0.97])
+    assert "the images and the encoder suffice" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+    records["ch3_ladder_h_doorkey_supervised"] = _probe_record([0.98, 0.40])
+    assert "the images as this encoder sees them" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
     records["ch3_ladder_a_doorkey_ours"] = _record([0.30, 0.31], [0.35, 0.36])
     assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
 
@@ -304,11 +316,9 @@ def test_ceiling_verdict_says_whether_the_probe_reaches_the_thesis():
     records = {name: None for name in ladder.ladder()}
     assert "not yet run" in report.ceiling_verdict(records, "taxi")
     thesis = TABLE_3_2["acf"]["taxi"]["diag"][0]
-    probe = _record([0.1])
-    probe["values"]["methods"] = {ladder.PROBE: probe["values"]["methods"]["acf"]}
-    probe["values"]["methods"][ladder.PROBE]["per_seed"] = [
-        {"seed": s, "diag": thesis + 0.1, "r2_aligned": np.diag([0.9, 0.9, 0.9, 0.9, 0.9, 0.2]).tolist()}
-        for s in (0, 1)]
+    probe = _probe_record([thesis + 0.1] * 2)
+    for row in probe["values"]["methods"][ladder.PROBE]["per_seed"]:
+        row["r2_aligned"] = np.diag([0.9, 0.9, 0.9, 0.9, 0.9, 0.2]).tolist()
     records.update(ch3_ladder_h_taxi_supervised=probe, ch3_ladder_d_taxi_ours=_record([0.40, 0.37], [0.39, 0.44]))
     text = report.verdicts(records)["ch03_ladder_h_taxi"]
     assert "ACF 0.400/0.370; Markov 0.390/0.440" in text and "but not goal" in text

@@ -226,7 +226,11 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
     """Which rung carries ``domain``'s gap. A change on pixels that closes at least half of it outside
     the seed spread does. Otherwise rung (a) decides between perception (removing it closes half of
     the gap outside the seed spread and ACF then beats Markov) and the objective (ACF neither beats
-    Markov nor reaches the thesis even without perception); else the ladder does not say."""
+    Markov nor reaches the thesis even without perception); else the ladder does not say. Where
+    perception is singled out, rung (h) splits it: if the encoder trained on the true factors reaches
+    the thesis's score in every seed, the images and the encoder suffice and the objective's
+    training of the encoder on pixels is what falls short; otherwise the images (for this encoder)
+    are."""
     carrying = [name for name, (shift, clear, _) in changes.items() if clear and gap > 0 and shift >= gap / 2]
     if carrying:
         return f"on {domain}, {' and '.join(carrying)} closes at least half of the gap outside the seed spread"
@@ -239,9 +243,18 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
     perception = effect(diag_by_seed(records, mixed), diag_by_seed(records, _name("d", domain, "ours")))
     versus = compare(acf, markov)
     if perception and perception[1] and gap > 0 and perception[0] >= gap / 2 and versus == "beats":
-        return text + (f", but removing perception does ({perception[0]:+.3f}, outside the seed spread), and "
-                       "without it ACF beats Markov: the gap is in perception (the pixel encoder or the "
-                       "images), not in the objective")
+        text += (f", but removing perception does ({perception[0]:+.3f}, outside the seed spread), and "
+                 "without it ACF beats Markov")
+        probe = diag_seeds(records, _name("h", domain, _ladder.PROBE), _ladder.PROBE)
+        if probe is None:
+            return text + ": the gap is in perception (the pixel encoder or the images), not in the objective"
+        if min(probe) >= TABLE_3_2["acf"][domain]["diag"][0]:
+            return text + (f"; yet the same encoder, trained on the true factors, reads them off these pixels "
+                           f"(diag {_fmt(probe)}, rung h): the images and the encoder suffice, and the gap is "
+                           "in what the objective makes the encoder learn from pixels")
+        return text + (f", and the same encoder trained on the true factors stays below the thesis's score "
+                       f"(diag {_fmt(probe)}, rung h): the gap is in perception, the images as this encoder "
+                       "sees them, not in the objective")
     if versus != "beats" and np.mean(acf) < TABLE_3_2["acf"][domain]["diag"][0]:
         return text + (", and ACF neither beats Markov nor reaches the thesis's diag even on the true factors "
                        "without perception: the shortfall lies in what the objective learns at these untuned "
