@@ -131,6 +131,17 @@ def test_image_observations_are_encoded(encoder):
     assert z.shape == (4, 2) and np.all(np.abs(np.asarray(z)) <= 1)
 
 
+def test_unbounded_latents_are_the_bounded_ones_before_the_tanh():
+    """``encoder_bounded=False`` drops only the final tanh: same parameters, z_bounded = tanh(z)."""
+    obs = jax.random.normal(jax.random.key(1), (6, 5)) * 50.0
+    bounded = acf(ACFConfig(n_factors=2, n_actions=3), (5,))
+    linear = acf(ACFConfig(n_factors=2, n_actions=3, encoder_bounded=False), (5,))
+    params = bounded.init(jax.random.key(0))
+    z = np.asarray(linear.encode(params, obs))
+    np.testing.assert_allclose(np.asarray(bounded.encode(params, obs)), np.tanh(z), rtol=1e-5, atol=1e-6)
+    assert np.abs(z).max() > 1.0
+
+
 @pytest.mark.parametrize("kwargs, message", [
     (dict(n_factors=0, n_actions=3), "n_factors"),
     (dict(n_factors=2, n_actions=1), "no-op"),

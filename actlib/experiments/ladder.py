@@ -15,7 +15,9 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
 * (c) all ``N - 1`` in-batch negatives (Algorithm 1, line 4) instead of 31 sampled ones.
 * (b) a CNN encoder instead of the flattened-pixel MLP (:class:`actlib.nn.encoders.CNNEncoder`'s
   default stack): ACF alone on Taxi; ACF and Markov on DoorKey, where rung (a) says both identify
-  more without perception.
+  more without perception. And (both domains, ACF) linear latents instead of ``tanh``
+  (``encoder_bounded=False``): the stored full-budget DoorKey encoder has every latent at
+  ``|z| > 0.99`` on every evaluation frame, a binary code.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
 * (h) the encoder's ceiling (DoorKey and Taxi): ACF's encoder trained with the true factors as
@@ -227,6 +229,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     # methods, so the encoder of pixels is tried for both.
     cnn = (("encoder", "cnn"),)
     rungs.append(Rung("b", "doorkey", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
+    for domain in ("doorkey", "taxi"):  # saturated tanh latents: a linear output instead
+        rungs.append(Rung("b", domain, "unbounded", methods=(("acf", (("encoder_bounded", False),)),), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
     for domain in ("doorkey", "taxi"):
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))

@@ -64,6 +64,8 @@ class ACFConfig:
             of Table 3.3 sets it to False).
         encoder: ``"mlp"`` (flattened observations, the default) or ``"cnn"`` (images only).
         encoder_hidden: MLP hidden widths of the encoder (the CNN's dense part for images).
+        encoder_bounded: ``tanh`` on the latents (the default, as the Markov baseline's encoder);
+            False leaves them linear (Algorithm 1 does not say which).
         energy_width, context_hidden, next_hidden: sizes of each factor's energy network.
         policy_hidden: hidden widths of the policy head.
 
@@ -85,6 +87,7 @@ class ACFConfig:
     policy_correction: bool = True
     encoder: str = "mlp"
     encoder_hidden: Sequence[int] = (256, 256)
+    encoder_bounded: bool = True
     energy_width: int = 64
     context_hidden: Sequence[int] = (64,)
     next_hidden: Sequence[int] = (32,)
@@ -112,8 +115,8 @@ class ACFModel(nn.Module):
 
     def setup(self):
         c = self.config
-        self.encoder = make_encoder(self.obs_shape, c.n_factors, kind=c.encoder,
-                                    hidden=tuple(c.encoder_hidden), input_mean=self.input_mean)
+        self.encoder = make_encoder(self.obs_shape, c.n_factors, kind=c.encoder, hidden=tuple(c.encoder_hidden),
+                                    bounded=c.encoder_bounded, input_mean=self.input_mean)
         self.energies = FactorEnergies(c.n_factors, c.n_actions, context_hidden=tuple(c.context_hidden),
                                        width=c.energy_width, next_hidden=tuple(c.next_hidden))
         self.policy = PolicyHead(c.n_actions, hidden=tuple(c.policy_hidden))
