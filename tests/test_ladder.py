@@ -332,11 +332,12 @@ def test_unbounded_verdict_reads_linear_latents_against_tanh():
     from actlib.experiments import ladder_report as report
 
     records = {name: None for name in ladder.ladder()}
-    assert "not yet run" in report.unbounded_verdict(records, "doorkey")
+    assert "not yet run" in report.acf_variant_verdict(records, "doorkey", "b", "unbounded", "with linear latents")
     records.update(ch3_ladder_d_doorkey_ours=_record([0.14, 0.17], [0.21, 0.12]),
                    ch3_ladder_b_doorkey_unbounded=_record([0.40, 0.45]))
     text = report.verdicts(records)["ch03_ladder_unbounded_doorkey"]
-    assert "0.400/0.450 against 0.140/0.170 with tanh" in text
+    assert "0.400/0.450 against 0.140/0.170 with the Table 3.2 cell's settings" in text
     assert "moves ACF's diag by +0.270 (outside the seed spread)" in text
+    assert "not yet run" in report.verdicts(records)["ch03_ladder_combo_doorkey"]
     rung = ladder.ladder()["ch3_ladder_b_doorkey_unbounded"]
     assert dict(rung.cell("acf").method_config)["encoder_bounded"] is False

@@ -17,7 +17,8 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   default stack): ACF alone on Taxi; ACF and Markov on DoorKey, where rung (a) says both identify
   more without perception. And (both domains, ACF) linear latents instead of ``tanh``
   (``encoder_bounded=False``): the stored full-budget DoorKey encoder has every latent at
-  ``|z| > 0.99`` on every evaluation frame, a binary code.
+  ``|z| > 0.99`` on every evaluation frame, a binary code; on DoorKey also linear latents with all
+  in-batch negatives (rung c), the two together.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
 * (h) the encoder's ceiling (DoorKey and Taxi): ACF's encoder trained with the true factors as
@@ -231,6 +232,9 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     rungs.append(Rung("b", "doorkey", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
     for domain in ("doorkey", "taxi"):  # saturated tanh latents: a linear output instead
         rungs.append(Rung("b", domain, "unbounded", methods=(("acf", (("encoder_bounded", False),)),), seeds=seeds))
+    # the two largest single changes on pixels together, on DoorKey
+    both = (("encoder_bounded", False), ("n_negatives", None))
+    rungs.append(Rung("b", "doorkey", "unbounded_all_negatives", methods=(("acf", both),), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
     for domain in ("doorkey", "taxi"):
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))

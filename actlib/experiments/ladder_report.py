@@ -32,7 +32,7 @@ from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
 __all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
-           "markov_verdict", "cnn_verdict", "unbounded_verdict", "ceiling_verdict",
+           "markov_verdict", "cnn_verdict", "acf_variant_verdict", "ceiling_verdict",
            "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
@@ -312,18 +312,19 @@ def cnn_verdict(records: Records, domain: str) -> str:
     return f"with a CNN encoder on {domain}'s pixels, {versus}; " + "; ".join(shifts)
 
 
-def unbounded_verdict(records: Records, domain: str) -> str:
-    """Rung (b) ``unbounded`` on ``domain``: ACF with linear latents against its tanh ones (rung d)."""
-    name, reference = _name("b", domain, "unbounded"), _name("d", domain, "ours")
+def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, change: str) -> str:
+    """A rung that changes ACF only (``change`` says how, e.g. "with linear latents instead of
+    tanh"), on ``domain``: its diag against ACF's of rung (d) on our data, and the effect."""
+    name, reference = _name(rung, domain, variant), _name("d", domain, "ours")
     values, ref = diag_by_seed(records, name), diag_by_seed(records, reference)
     if values is None:
-        return f"rung (b) on {domain} with linear latents is not yet run"
+        return f"rung ({rung}) on {domain} {change} is not yet run"
     thesis = TABLE_3_2["acf"][domain]["diag"][0]
-    text = f"with linear latents instead of tanh, ACF on {domain} reaches a diag of {_fmt(list(values.values()))}"
+    text = f"{change}, ACF on {domain} reaches a diag of {_fmt(list(values.values()))}"
     if ref is None:
         return text + f" (the thesis's {thesis:.3f})"
-    return (text + f" against {_fmt(list(ref.values()))} with tanh (the thesis's {thesis:.3f}); "
-            + _shift(effect(values, ref), "dropping the tanh moves ACF's diag"))
+    return (text + f" against {_fmt(list(ref.values()))} with the Table 3.2 cell's settings (the thesis's {thesis:.3f}); "
+            + _shift(effect(values, ref), "the change moves ACF's diag"))
 
 
 def ceiling_verdict(records: Records, domain: str) -> str:
@@ -410,7 +411,12 @@ def verdicts(records: Records) -> dict[str, str]:
             out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
 
         out[f"ch03_ladder_h_{domain}"] = ceiling_verdict(records, domain)
-        out[f"ch03_ladder_unbounded_{domain}"] = unbounded_verdict(records, domain)
+        out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
+            records, domain, "b", "unbounded", "with linear latents instead of tanh")
+        if domain == "doorkey":
+            out["ch03_ladder_combo_doorkey"] = acf_variant_verdict(
+                records, domain, "b", "unbounded_all_negatives",
+                "with linear latents and all in-batch negatives together")
 
         # Which single change closes the most of the gap?
         if gap is None:
