@@ -172,7 +172,7 @@ def test_report_compares_seed_ranges_and_says_what_is_missing():
     said = report.verdicts(records)
     assert "ACF loses to Markov" in said["ch03_ladder_d_taxi"] and "ACF beats Markov" in said["ch03_ladder_d_taxi"]
     assert "(d) visgrid moves ACF the most, by +0.200" in said["ch03_ladder_gap_taxi"]
-    assert "of the 2 single changes" in said["ch03_ladder_gap_taxi"]
+    assert "of the 2 changes" in said["ch03_ladder_gap_taxi"]
     assert "(d) visgrid closes at least half of the gap" in said["ch03_ladder_conclusion_taxi"]
     rows = {(r["rung"], r["variant"], r.get("method")): r for r in report.ladder_rows(records)}
     assert rows[("d", "visgrid", "acf")]["effect"] == pytest.approx(0.2)

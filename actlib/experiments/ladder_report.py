@@ -418,7 +418,7 @@ def verdicts(records: Records) -> dict[str, str]:
                 records, domain, "b", "unbounded_all_negatives",
                 "with linear latents and all in-batch negatives together")
 
-        # Which single change closes the most of the gap?
+        # Which change closes the most of the gap?
         if gap is None:
             out[f"ch03_ladder_gap_{domain}"] = f"the {domain} gap cannot be measured yet (rung d not run)"
             out[f"ch03_ladder_conclusion_{domain}"] = f"on {domain} the ladder cannot conclude yet"
@@ -439,7 +439,7 @@ def verdicts(records: Records) -> dict[str, str]:
         if changes:
             best = max(changes, key=lambda k: changes[k][0])
             closes = "closes" if changes[best][0] >= gap else "does not close"
-            text += (f"; of the {_count(len(changes), 'single change')} run on pixels, "
+            text += (f"; of the {_count(len(changes), 'change')} run on pixels, "
                      + _shift(changes[best], f"{best} moves ACF the most,") + f", and {closes} it")
         out[f"ch03_ladder_gap_{domain}"] = text
     return out
