@@ -76,9 +76,12 @@ def test_each_table_names_its_runs_and_the_section_that_shows_it(table):
 
 
 def test_table_3_2_is_every_method_on_every_domain_untuned_and_tuned():
+    """The untuned cells, and the tuned runs at the search's budget or at the pick's curve plateau."""
     names = {run.name for run in protocol.table_runs("3.2", "full")}
     plain = {f"ch3_{d}_{m}" for d in factorization.DOMAINS for m in factorization.METHODS}
-    assert plain <= names and all(name.endswith("_tuned") and name[:-6] in plain for name in names - plain)
+    tuned = {name.removesuffix("_plateau") for name in names - plain}
+    assert plain <= names and all(name.endswith("_tuned") and name[:-6] in plain for name in tuned)
+    assert all(name.removesuffix("_plateau") in names for name in names if name.endswith("_plateau"))
     with pytest.raises(KeyError, match="unknown table.*3.2"):
         protocol.table_runs("9.9", "full")
 
