@@ -126,6 +126,12 @@ def verdicts(domains: Sequence[str] = tuple(DOMAINS)) -> dict[str, str]:
     return out
 
 
+def _budget_seed_diags(domain: str, method: str) -> list[float] | None:
+    """The per-seed diags of :func:`budget_diags`, without its step count."""
+    found = budget_diags(domain, method)
+    return None if found is None else found[1]
+
+
 def budget_verdicts(domains: Sequence[str] = tuple(DOMAINS)) -> dict[str, str]:
     """``{domain: sentence}``: as :func:`verdicts`, with each method trained to the later of the
     search's budget and its own validation curve's plateau (:func:`budget_diags`)."""
@@ -144,8 +150,7 @@ def acf_leads(domain: str, *, budgets: bool = False) -> bool | None:
     """Whether tuned ACF beats every stored tuned baseline on ``domain`` (every ACF seed above
     every baseline seed), at the search's budget or (``budgets``) at the curves' budgets; None
     when ACF or every baseline is missing."""
-    diags_of = (lambda d, m: (b := budget_diags(d, m)) and b[1]) if budgets else tuned_diags
-    found = _comparisons(domain, lambda d, m: diags_of(d, m) or None)
+    found = _comparisons(domain, _budget_seed_diags if budgets else tuned_diags)
     return None if found is None else all(compare(found[0], d) == "beats" for d in found[1].values())
 
 
