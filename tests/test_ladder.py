@@ -217,6 +217,23 @@ def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
 
 
+def test_fourrooms_has_our_protocol_only_and_its_verdicts_say_so():
+    from actlib.experiments import ladder_report as report
+
+    rungs = {(r.rung, r.domain) for r in ladder.ladder().values()}
+    assert {("a", "fourrooms"), ("d", "fourrooms"), ("h", "fourrooms")} <= rungs
+    assert set(ladder.PROTOCOLS["fourrooms"]) == {"ours"} and "fourrooms" not in ladder.REFERENCE_PROTOCOL
+    records = {name: None for name in ladder.ladder()}
+    records.update(ch3_ladder_a_fourrooms_ours=_record([0.80, 0.85], [0.30, 0.35]),
+                   ch3_ladder_d_fourrooms_ours=_record([0.05, 0.06], [0.04, 0.05]))
+    said = report.verdicts(records)
+    assert "with our data ACF beats Markov (diag 0.800/0.850" in said["ch03_ladder_a_fourrooms"]
+    assert "under the" not in said["ch03_ladder_a_fourrooms"]  # no reference protocol to compare
+    assert said["ch03_ladder_d_fourrooms"].startswith("on fourrooms's pixels, with our data ACF ties with Markov")
+    assert "removing perception does" in said["ch03_ladder_conclusion_fourrooms"]
+    assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_unbounded_fourrooms" not in said
+
+
 def test_stored_cells_says_when_cells_are_missing(tmp_path, monkeypatch):
     from actlib.experiments import ladder_report as report
 

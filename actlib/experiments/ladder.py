@@ -21,15 +21,19 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   in-batch negatives (rung c), the two together.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
 * (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
-* (h) the encoder's ceiling (DoorKey and Taxi): ACF's encoder trained with the true factors as
+* (h) the encoder's ceiling (DoorKey, Taxi and FourRooms): ACF's encoder trained with the true factors as
   targets (:mod:`actlib.methods.supervised`, method name ``"supervised"``) on rung (d)'s data at
-  the same budget: how much of each factor that encoder can read off these images at all.
+  the same budget: how much of each factor that encoder can read off these images at all; on
+  FourRooms also a CNN in its place (``supervised_cnn``).
 * (g) the Markov baseline's own settings, one at a time (Grid2D and Taxi): ``tanh`` latents
   against a linear output (a bounded box has preferred axes, a linear latent space has none),
   the smoothness term off (the MSA authors' gridworld default), and on Grid2D the authors'
   gridworld model (32-unit layers, batch 2048, learning rate 3e-3, no smoothness). Our Markov
   scores far above the thesis's on both (quick Grid2D and Taxi diag against Table 3.2's 0.521 and
   0.281); these say which setting, if any, is the difference.
+
+FourRooms (where the thesis's ACF scores 0.792 and every baseline at most 0.151) gets rungs (a), (d)
+and (h) on our protocol only: with and without perception, and the encoder's ceiling.
 
 A rung that changes the data (a, d) trains the Markov baseline beside ACF on the same data with the
 same budget and seeds; a rung that changes ACF only (b, c, e) is compared with ACF of rung (d) on
@@ -115,6 +119,10 @@ PROTOCOLS: dict[str, dict[str, Protocol]] = {
         "visgrid": Protocol(env=(("dropoff", "anywhere"), ("starts", "visgrid")), episode_length=1,
                             description="visgrid exploring starts (passenger on any cell, P(riding) = 1/4), "
                                         "drop-off anywhere, one uniform step per fresh start"),
+    },
+    "fourrooms": {
+        "ours": Protocol(description="100-step uniform-policy episodes from Minigrid's random start; "
+                                     "gaps and goal drawn anew per episode"),
     },
     "doorkey": {
         "ours": Protocol(description="100-step uniform-policy episodes from our staged exploring starts"),
@@ -236,8 +244,13 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     both = (("encoder_bounded", False), ("n_negatives", None))
     rungs.append(Rung("b", "doorkey", "unbounded_all_negatives", methods=(("acf", both),), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
-    for domain in ("doorkey", "taxi"):
+    for domain in ("doorkey", "taxi", "fourrooms"):
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))
+    # FourRooms' MLP probe stays below the thesis's ACF: does a CNN read the 3 px agent better?
+    rungs.append(Rung("h", "fourrooms", f"{PROBE}_cnn", methods=((PROBE, cnn),), seeds=seeds))
+    # FourRooms (thesis: ACF 0.792, every baseline <= 0.151): our protocol with and without perception
+    for rung, inputs in (("a", "mixed_factors"), ("d", "pixels")):
+        rungs.append(Rung(rung, "fourrooms", "ours", inputs=inputs, seeds=seeds))
     markov_only = {
         "unbounded": ((("encoder_bounded", False),), ()),
         "no_smooth": ((("lambda_smooth", 0.0),), ()),
@@ -320,7 +333,7 @@ def marginals(domain: str, states) -> dict[str, float]:
     """Probabilities of the events the references quote, over states ``[N, K]`` of ``domain``.
 
     Taxi: riding, taxi on the passenger's cell, a waiting passenger on a depot. DoorKey: key held,
-    door locked / closed / open. Grid2D: none (its two coordinates are all it has).
+    door locked / closed / open. Grid2D and FourRooms: none (their factors are the agent's pose).
     """
     from actlib.envs import doorkey, taxi
 
@@ -340,7 +353,7 @@ def marginals(domain: str, states) -> dict[str, float]:
                 "door_locked": float((door == mg.DOOR_LOCKED).mean()),
                 "door_closed": float((door == mg.DOOR_CLOSED).mean()),
                 "door_open": float((door == mg.DOOR_OPEN).mean())}
-    if domain == "grid2d":
+    if domain in ("grid2d", "fourrooms"):
         return {}
     raise ValueError(f"domain must be one of {sorted(PROTOCOLS)}; got {domain!r}")
 

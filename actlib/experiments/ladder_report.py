@@ -327,20 +327,22 @@ def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, 
             + _shift(effect(values, ref), "the change moves ACF's diag"))
 
 
-def ceiling_verdict(records: Records, domain: str) -> str:
-    """Rung (h) on ``domain``: the encoder trained on the true factors (the probe) against ACF and
-    Markov of rung (d) on the same data, and against the thesis's ACF; the factors it recovers."""
-    name = _name("h", domain, _ladder.PROBE)
+def ceiling_verdict(records: Records, domain: str, variant: str = _ladder.PROBE,
+                    encoder: str = "ACF's encoder") -> str:
+    """Rung (h) on ``domain``: the encoder trained on the true factors (the probe; ``variant``
+    names the stored rung, ``encoder`` says which encoder it trains) against ACF and Markov of
+    rung (d) on the same data, and against the thesis's ACF; the factors it recovers."""
+    name = _name("h", domain, variant)
     probe = diag_seeds(records, name, _ladder.PROBE)
     if probe is None:
-        return f"rung (h) on {domain} (ACF's encoder trained on the true factors) is not yet run"
+        return f"rung (h) on {domain} ({encoder} trained on the true factors) is not yet run"
     thesis = TABLE_3_2["acf"][domain]["diag"][0]
     reference = _name("d", domain, "ours")
     others = [f"{label} {_fmt(d)}" for label, d in (("ACF", diag_seeds(records, reference)),
                                                      ("Markov", diag_seeds(records, reference, "markov"))) if d]
     found = recovered(records, name, _ladder.PROBE) or []
     missed = [f for f in records[name]["values"]["data"]["factor_names"] if f not in found]
-    text = (f"trained with {domain}'s true factors as its targets, ACF's encoder reaches a diag of {_fmt(probe)} "
+    text = (f"trained with {domain}'s true factors as its targets, {encoder} reaches a diag of {_fmt(probe)} "
             f"on the same pixels, data and budget (" + "; ".join([*others, f"the thesis's ACF {thesis:.3f}"])
             + f"), recovering {', '.join(found) or 'no factor'}" + (f" but not {', '.join(missed)}" if missed else ""))
     if min(probe) >= thesis:
@@ -353,19 +355,19 @@ def ceiling_verdict(records: Records, domain: str) -> str:
 def verdicts(records: Records) -> dict[str, str]:
     """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
     out: dict[str, str] = {f"ch03_ladder_g_{domain}": markov_verdict(records, domain) for domain in ("grid2d", "taxi")}
-    for domain in ("taxi", "doorkey"):
-        ref = _ladder.REFERENCE_PROTOCOL[domain]
+    for domain in ("taxi", "doorkey", "fourrooms"):
+        ref = _ladder.REFERENCE_PROTOCOL.get(domain)  # FourRooms has our protocol only
         thesis = TABLE_3_2["acf"][domain]["diag"][0]
         pixels = diag_by_seed(records, _name("d", domain, "ours"))
         gap = None if pixels is None else thesis - float(np.mean(list(pixels.values())))
 
         # Rung (a): does the objective identify the true factors without perception?
-        mixed = {p: _vs_markov(records, _name("a", domain, p)) for p in ("ours", ref)}
+        mixed = {p: _vs_markov(records, _name("a", domain, p)) for p in ("ours", ref) if p}
         if mixed["ours"] is None:
             out[f"ch03_ladder_a_{domain}"] = f"rung (a) on {domain} is not yet run"
         else:
             text = f"on {domain}'s true factors through the mixing, with our data {mixed['ours']}"
-            if mixed[ref] is not None:
+            if mixed.get(ref) is not None:
                 text += f", and with the {ref} protocol's data {mixed[ref]}"
             if pixels is not None:
                 change = effect(diag_by_seed(records, _name("a", domain, "ours")), pixels)
@@ -385,7 +387,9 @@ def verdicts(records: Records) -> dict[str, str]:
 
         # The data: which factor is most a function of the others in our data, and in the reference's?
         stats = {row["protocol"]: row for row in statistics_rows(records, domain)}
-        if {"ours", ref} <= set(stats):
+        if ref is None:
+            pass
+        elif {"ours", ref} <= set(stats):
             keys = [k for k in stats["ours"] if k.startswith("b ")]
             top = max(keys, key=lambda k: stats["ours"][k])
             out[f"ch03_ladder_b_{domain}"] = (
@@ -395,8 +399,11 @@ def verdicts(records: Records) -> dict[str, str]:
             out[f"ch03_ladder_b_{domain}"] = f"the {domain} protocols' data statistics are not yet run"
 
         # Rung (d): the data protocol, with perception.
-        both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref)}
-        if both["ours"] is None or both[ref] is None:
+        both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref) if p}
+        if ref is None:
+            out[f"ch03_ladder_d_{domain}"] = (f"on {domain}'s pixels, with our data {both['ours']}" if both["ours"]
+                                              else f"rung (d) on {domain} is not yet run")
+        elif both["ours"] is None or both[ref] is None:
             out[f"ch03_ladder_d_{domain}"] = f"rung (d) on {domain} is not yet run in full"
         else:
             change = effect(diag_by_seed(records, _name("d", domain, ref)), pixels)
@@ -411,8 +418,12 @@ def verdicts(records: Records) -> dict[str, str]:
             out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
 
         out[f"ch03_ladder_h_{domain}"] = ceiling_verdict(records, domain)
-        out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
-            records, domain, "b", "unbounded", "with linear latents instead of tanh")
+        if _name("h", domain, f"{_ladder.PROBE}_cnn") in _ladder.ladder():
+            out[f"ch03_ladder_h_cnn_{domain}"] = ceiling_verdict(records, domain, f"{_ladder.PROBE}_cnn",
+                                                                 "a CNN encoder in place of ACF's MLP")
+        if _name("b", domain, "unbounded") in _ladder.ladder():
+            out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
+                records, domain, "b", "unbounded", "with linear latents instead of tanh")
         if domain == "doorkey":
             out["ch03_ladder_combo_doorkey"] = acf_variant_verdict(
                 records, domain, "b", "unbounded_all_negatives",
