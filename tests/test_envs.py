@@ -229,6 +229,27 @@ def test_fourrooms_frames_match_minigrid_and_walls_block():
     np.testing.assert_array_equal(env.render(), env._mg.get_frame(highlight=False, tile_size=32))
 
 
+def test_fourrooms_fixed_layout_keeps_the_gaps_and_goal_and_draws_the_pose():
+    fixed = make("fourrooms", layout="fixed", layout_seed=5)
+    st = fixed.batch_reset(np.random.default_rng(0), 2_000)
+    assert np.all(st["cells"] == st["cells"][:1])  # one layout for every episode
+    fixed._mg.reset(seed=5)
+    np.testing.assert_array_equal(st["cells"][0], mg.cells_from_grid(fixed._mg.grid))
+    on = st["cells"][np.arange(2_000), st["pos"][:, 0], st["pos"][:, 1]]
+    assert np.all(on == mg.FLOOR)  # never on a wall or on the goal
+    assert len(np.unique(st["pos"], axis=0)) > 250 and set(np.unique(st["dir"])) == {0, 1, 2, 3}
+    obs = fixed.batch_observe(None, st)
+    assert np.all(obs[0] == obs[1]) == bool(np.all(st["pos"][0] == st["pos"][1]) and st["dir"][0] == st["dir"][1])
+    random = make("fourrooms").batch_reset(np.random.default_rng(0), 50)
+    assert not np.all(random["cells"] == random["cells"][:1])
+    other = make("fourrooms", layout="fixed", layout_seed=6).batch_reset(np.random.default_rng(0), 1)
+    assert not np.array_equal(other["cells"][0], st["cells"][0])
+    with pytest.raises(ValueError, match="layout"):
+        make("fourrooms", layout="fixd")
+    with pytest.raises(ValueError, match="layout_seed"):
+        make("fourrooms", layout="fixed", layout_seed=-1)
+
+
 def test_doorkey_replays_minigrid_exactly():
     env = make("doorkey", exploring_starts=False)
     rng = np.random.default_rng(0)

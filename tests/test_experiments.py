@@ -3,6 +3,7 @@
 import json
 
 import jax
+import numpy as np
 import pytest
 
 from actlib import reproduce
@@ -154,10 +155,41 @@ def test_nash_cell_rejects_bad_settings():
 def test_chapter_4_cells_put_the_nash_cells_first_and_table_4_3_uses_the_full_adapter_only():
     cells = list(nash.runs("quick", None, None))
     names = [c.name for c in cells]
-    assert names[:7] == [f"ch4_{d}_nash" for d in (*factorization.TOY_DBN_DOMAINS, "taxi", "doorkey")]
+    assert names[:7] == [*(f"ch4_{d}_nash_reference" for d in factorization.TOY_DBN_DOMAINS),
+                         "ch4_taxi_nash", "ch4_doorkey_nash"]
     assert len(names) == 5 * (1 + len(nash.BASELINES)) + 2  # Table 4.3: Nash cells only
     taxi = list(nash.runs("quick", ["taxi"], None))
     assert [c.name for c in taxi] == ["ch4_taxi_nash"] and taxi[0].variants == ("nash_at",)
+    # Tables 4.1-4.2 on the reference generator, the baselines included
+    assert all(c.generator == nash.TABLE_4_1_GENERATOR == "reference" for c in cells[:5] + cells[7:])
+    assert nash.table_cell("dbn_diagonal", "gcl").name == "ch4_dbn_diagonal_gcl_reference"
+    with pytest.raises(ValueError, match="method"):
+        nash.table_cell("taxi", "gcl")
+    with pytest.raises(ValueError, match="method"):
+        nash.table_cell("dbn_diagonal", "acf")
+    with pytest.raises(KeyError, match="domain"):
+        nash.table_cell("grid2d")
+
+
+def test_a_cell_off_the_current_generator_is_named_hashed_and_collected_from_it():
+    from actlib.envs.collect import collect_domain
+
+    current = factorization.make_cell("dbn_diagonal", "gcl", mode="quick")
+    assert factorization.make_cell("dbn_diagonal", "gcl", mode="quick", generator="current") == current
+    assert "generator" not in current.as_config()  # the stored current-generator cells keep their hashes
+    reference = factorization.make_cell("dbn_diagonal", "gcl", mode="quick", generator="reference")
+    assert reference.name == "ch4_dbn_diagonal_gcl_reference" and reference.config_hash != current.config_hash
+    data = factorization.cell_data(reference, 64, seed=3)
+    expected = collect_domain("dbn_diagonal", 64, seed=3, generator="reference")
+    np.testing.assert_array_equal(data.obs, expected.obs)
+    assert not np.array_equal(factorization.cell_data(current, 64, seed=3).obs, data.obs)
+    with pytest.raises(ValueError, match="generator"):
+        factorization.make_cell("taxi", "gcl", mode="quick", generator="reference")
+    with pytest.raises(ValueError, match="generator"):
+        factorization.make_cell("dbn_diagonal", "gcl", mode="quick", generator="paper")
+    with pytest.raises(ValueError, match="domain_overrides"):
+        factorization.cell_data(factorization.make_cell("taxi", "gcl", mode="quick"), 8, seed=0,
+                                domain_overrides=(("sigma", 0.1),))
 
 
 def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3():

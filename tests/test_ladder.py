@@ -217,12 +217,13 @@ def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
 
 
-def test_fourrooms_has_our_protocol_only_and_its_verdicts_say_so():
+def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     from actlib.experiments import ladder_report as report
 
     rungs = {(r.rung, r.domain) for r in ladder.ladder().values()}
     assert {("a", "fourrooms"), ("d", "fourrooms"), ("h", "fourrooms")} <= rungs
-    assert set(ladder.PROTOCOLS["fourrooms"]) == {"ours"} and "fourrooms" not in ladder.REFERENCE_PROTOCOL
+    assert set(ladder.PROTOCOLS["fourrooms"]) == {"ours", "fixed_layout"}
+    assert "fourrooms" not in ladder.REFERENCE_PROTOCOL
     records = {name: None for name in ladder.ladder()}
     records.update(ch3_ladder_a_fourrooms_ours=_record([0.80, 0.85], [0.30, 0.35]),
                    ch3_ladder_d_fourrooms_ours=_record([0.05, 0.06], [0.04, 0.05]))
@@ -232,6 +233,14 @@ def test_fourrooms_has_our_protocol_only_and_its_verdicts_say_so():
     assert said["ch03_ladder_d_fourrooms"].startswith("on fourrooms's pixels, with our data ACF ties with Markov")
     assert "removing perception does" in said["ch03_ladder_conclusion_fourrooms"]
     assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_unbounded_fourrooms" not in said
+    assert said["ch03_ladder_layout_fourrooms"].endswith("is not yet run")
+    records["ch3_ladder_d_fourrooms_fixed_layout"] = _record([0.60, 0.70], [0.10, 0.12])
+    said = report.verdicts(records)
+    layout = said["ch03_ladder_layout_fourrooms"]
+    assert layout.startswith("with one fixed layout for every episode, ACF beats Markov")
+    assert "moves ACF's diag against our protocol by +0.595 (outside the seed spread)" in layout
+    assert "moves Markov's diag against our protocol by +0.065 (outside the seed spread)" in layout
+    assert "(d) fixed_layout closes at least half of the gap" in said["ch03_ladder_conclusion_fourrooms"]
 
 
 def test_stored_cells_says_when_cells_are_missing(tmp_path, monkeypatch):

@@ -15,6 +15,13 @@ Actions: 0 ``noop`` (a0: nothing changes), 1 ``rotate`` (turn left: dir := dir -
 Minigrid's "left"), 2 ``forward`` (one cell along the heading), 3 ``backward`` (one cell against it),
 4 ``left`` and 5 ``right`` (one cell sideways, to the agent's left / right, without turning).
 
+``layout="fixed"`` keeps one layout for every episode (the gaps and goal Minigrid's generator
+draws with ``layout_seed``) and draws only the agent's pose anew: uniform over the floor cells
+that are not the goal, with a uniform heading. The default ``"random"`` is Minigrid's (and NAVIX's)
+layout per episode. With a random layout, a frame's background tells its episode apart from
+every other, a feature that contrastive negatives drawn from other episodes reward without any
+factor in it; the fixed layout removes that shortcut (Chapter 3's diagnosis ladder).
+
 Reward 1.0 and ``terminated=True`` when the agent steps onto the goal (``terminate_at_goal``,
 default True, Minigrid's rule without its time discount); otherwise 0. Truncation after
 ``max_steps`` (default 100). The goal and the gap positions are uncontrollable per-episode
@@ -38,6 +45,7 @@ from actlib import checks
 from actlib.envs._base import BatchEnv, State, check_frame
 
 GRID = 19
+LAYOUTS = ("random", "fixed")
 # Moving actions -> direction of the move, as an offset added to the heading (mod 4).
 _ROTATE = 1
 _REL_DIR = {2: 0, 3: 2, 4: 3, 5: 1}  # forward, backward, left (heading - 1), right (heading + 1)
@@ -48,6 +56,9 @@ class FourRooms(BatchEnv):
 
     Args:
         tile_size: pixels per cell in observations (default 3).
+        layout: ``"random"`` (a new layout per episode, default) or ``"fixed"`` (one layout,
+            drawn with ``layout_seed``; only the agent's pose is drawn per episode).
+        layout_seed: seed of the fixed layout (ignored with ``layout="random"``).
         terminate_at_goal: end the episode with reward 1 on reaching the goal (default True).
         max_steps: truncation horizon (default 100).
         render_mode: ``None`` or ``"rgb_array"``; ``render_tile_size``: cell size of ``render()``.
@@ -61,7 +72,8 @@ class FourRooms(BatchEnv):
     action_names = ("noop", "rotate", "forward", "backward", "left", "right")
 
     def __init__(self, *, tile_size: int = 3, terminate_at_goal: bool = True, max_steps: int = 100,
-                 render_mode: str | None = None, render_tile_size: int = 32):
+                 render_mode: str | None = None, render_tile_size: int = 32, layout: str = "random",
+                 layout_seed: int = 0):
         super().__init__(max_steps=max_steps, render_mode=render_mode)
         self.tile_size = checks.positive_int("tile_size", tile_size)
         self.render_tile_size = checks.positive_int("render_tile_size", render_tile_size)
@@ -71,8 +83,19 @@ class FourRooms(BatchEnv):
         check_frame("render_tile_size", self.render_tile_size, GRID * self.render_tile_size)
         self.observation_space = gym.spaces.Box(0, 255, (side, side, 3), np.uint8)
         self._mg = FourRoomsEnv(max_steps=10**9)  # layout generator (and reference in tests)
+        self.layout = checks.one_of("layout", layout, LAYOUTS)
+        self.layout_seed = checks.seed("layout_seed", layout_seed)
+        self._fixed = None
+        if self.layout == "fixed":
+            self._mg.reset(seed=self.layout_seed)
+            cells = mg.cells_from_grid(self._mg.grid)
+            self._fixed = (cells, np.argwhere(cells == mg.FLOOR))
 
     def _layouts(self, rng: np.random.Generator, n: int):
+        if self._fixed is not None:
+            cells, floor = self._fixed
+            return (np.repeat(cells[None], n, axis=0), floor[rng.integers(len(floor), size=n)],
+                    rng.integers(4, size=n))
         cells = np.empty((n, GRID, GRID), np.int8)
         pos = np.empty((n, 2), np.int64)
         direction = np.empty(n, np.int64)

@@ -28,7 +28,7 @@ from actlib.envs import DBN_ENV_NAMES, describe
 from actlib.experiments.protocol import Run
 from actlib.training_state import TrainingState, training_state_dir
 
-__all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell",
+__all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell", "cell_data",
            "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
            "n_factors"]
 
@@ -105,6 +105,10 @@ class FactorizationCell(Run):
             ``"plateau"``, the plateau of the pick's validation learning curve
             (:func:`actlib.experiments.learning_curves.plateau_cell`); such a cell is named
             ``<name>_tuned_plateau``. ``""``: the search's (or the mode's) budget.
+        generator: which generator of the toy DBN domains makes the data
+            (:data:`actlib.envs.toy_dbn.GENERATORS`, through :func:`actlib.envs.collect.collect_domain`;
+            toy domains only). The default ``"current"`` keeps the config (and hash) as before the
+            option existed; another is named ``<name>_<generator>``.
     """
 
     domain: str
@@ -121,6 +125,7 @@ class FactorizationCell(Run):
     checkpoint: bool = False
     tuned: str = ""
     budget: str = ""
+    generator: str = "current"
 
     def __post_init__(self):
         try:
@@ -137,23 +142,32 @@ class FactorizationCell(Run):
         if self.budget not in ("", "plateau") or (self.budget and not self.tuned):
             raise ValueError(f"budget must be '' or 'plateau' (of a tuned cell); got {self.budget!r}"
                              + ("" if self.tuned else " on an untuned cell"))
+        from actlib.envs.toy_dbn import check_generator
+
+        if check_generator(self.generator) != "current" and self.domain not in TOY_DBN_DOMAINS:
+            raise ValueError(f"generator {self.generator!r} exists for the toy DBN domains only; "
+                             f"got domain {self.domain!r}")
 
     @property
     def name(self) -> str:
         """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned[_<budget>]]``
-        (``ch4_`` for the toy DBN domains)."""
+        (``ch4_`` for the toy DBN domains, ``_<generator>`` off the current generator)."""
         suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "") + (
-            "_tuned" if self.tuned else "") + (f"_{self.budget}" if self.budget else "")
+            "_tuned" if self.tuned else "") + (f"_{self.budget}" if self.budget else "") + (
+            "" if self.generator == "current" else f"_{self.generator}")
         return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
     def as_config(self) -> dict[str, Any]:
         config = dataclasses.asdict(self)
         config["seeds"] = list(self.seeds)
         config["method_config"] = dict(self.method_config)
-        # Cells without an ablation, a checkpoint or tuning keep the hashes they had before those existed.
+        # Cells without an ablation, a checkpoint, tuning or another generator keep the hashes they
+        # had before those existed.
         for key in ("ablation", "checkpoint", "tuned", "budget"):
             if not config[key]:
                 del config[key]
+        if config["generator"] == "current":
+            del config["generator"]
         return config
 
     def training_state(self) -> TrainingState:
@@ -271,22 +285,37 @@ def training_execution(method, obs_shape) -> dict[str, str]:
     return {"loop": "python" if cnn_decoder or cnn_encoder else "scan", "seed_batching": "sequential"}
 
 
+def cell_data(cell: FactorizationCell, n: int, *, seed: int, domain_overrides: Sequence[tuple[str, float]] = ()):
+    """``n`` uniform-policy transitions of ``cell``'s domain collected with ``seed``: from the
+    cell's generator on a toy DBN domain (:func:`actlib.envs.collect.collect_domain`, whose
+    ``domain_overrides`` change the domain's parameters), else :func:`actlib.envs.collect`."""
+    from actlib.envs import collect
+    from actlib.envs.collect import collect_domain
+
+    if cell.domain in TOY_DBN_DOMAINS:
+        return collect_domain(cell.domain, n, seed=seed, generator=cell.generator, **dict(domain_overrides))
+    if domain_overrides:
+        raise ValueError(f"domain_overrides exist for the toy DBN domains only; got domain {cell.domain!r}")
+    return collect(cell.domain, n, seed=seed)
+
+
 def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
-               resume: bool = False) -> TrainedCell:
-    """Collect the cell's data and train all its seeds (in one ``vmap`` on an accelerator, one
-    after another on CPU: :func:`training_execution`).
+               resume: bool = False, domain_overrides: Sequence[tuple[str, float]] = ()) -> TrainedCell:
+    """Collect the cell's data (:func:`cell_data`) and train all its seeds (in one ``vmap`` on an
+    accelerator, one after another on CPU: :func:`training_execution`).
 
     ``keep_train``: keep this many training transitions (a random subset drawn with
     ``data_seed``) in :attr:`TrainedCell.train_subset`, e.g. for Nash-ACF's second phase.
     ``resume``: save the training every two minutes to :func:`training_state` and continue from
     what is saved there (the caller removes the file once the cell's result is stored).
+    ``domain_overrides``: parameters of a toy DBN domain changed from its generator's (Nash-ACF's
+    single-ingredient ablations).
     """
-    from actlib.envs import collect
     from actlib.train import fit
 
     start = time.perf_counter()
-    train = collect(cell.domain, cell.n_train, seed=cell.data_seed)
-    evaluation = collect(cell.domain, cell.n_eval, seed=cell.data_seed + 1)
+    train = cell_data(cell, cell.n_train, seed=cell.data_seed, domain_overrides=domain_overrides)
+    evaluation = cell_data(cell, cell.n_eval, seed=cell.data_seed + 1, domain_overrides=domain_overrides)
     n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
     collect_s = time.perf_counter() - start
     from actlib.methods.acf import observation_mean
@@ -408,7 +437,6 @@ def load_trained_checkpoint(cell: FactorizationCell) -> TrainedCell:
     """
     import jax
 
-    from actlib.envs import collect
     from actlib.results import load_checkpoint
 
     if not cell.checkpoint:
@@ -416,7 +444,7 @@ def load_trained_checkpoint(cell: FactorizationCell) -> TrainedCell:
     hint = (f"python -m actlib.reproduce {chapter_of(cell.domain)} --mode full --domains {cell.domain} "
             f"--methods checkpoint")
     start = time.perf_counter()
-    evaluation = collect(cell.domain, cell.n_eval, seed=cell.data_seed + 1)
+    evaluation = cell_data(cell, cell.n_eval, seed=cell.data_seed + 1)
     collect_s = time.perf_counter() - start
 
     def build(meta):

@@ -33,7 +33,9 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   0.281); these say which setting, if any, is the difference.
 
 FourRooms (where the thesis's ACF scores 0.792 and every baseline at most 0.151) gets rungs (a), (d)
-and (h) on our protocol only: with and without perception, and the encoder's ceiling.
+and (h) on our protocol: with and without perception, and the encoder's ceiling; and rung (d) with
+one fixed layout (``fixed_layout``): with a layout drawn per episode, the background alone tells a
+transition from contrastive negatives drawn from other episodes, a shortcut that needs no factor.
 
 A rung that changes the data (a, d) trains the Markov baseline beside ACF on the same data with the
 same budget and seeds; a rung that changes ACF only (b, c, e) is compared with ACF of rung (d) on
@@ -123,6 +125,8 @@ PROTOCOLS: dict[str, dict[str, Protocol]] = {
     "fourrooms": {
         "ours": Protocol(description="100-step uniform-policy episodes from Minigrid's random start; "
                                      "gaps and goal drawn anew per episode"),
+        "fixed_layout": Protocol(env=(("layout", "fixed"),),
+                                 description="the same, with one layout (gaps and goal) for every episode"),
     },
     "doorkey": {
         "ours": Protocol(description="100-step uniform-policy episodes from our staged exploring starts"),
@@ -251,6 +255,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     # FourRooms (thesis: ACF 0.792, every baseline <= 0.151): our protocol with and without perception
     for rung, inputs in (("a", "mixed_factors"), ("d", "pixels")):
         rungs.append(Rung(rung, "fourrooms", "ours", inputs=inputs, seeds=seeds))
+    # a background that differs per episode tells a transition from negatives of other episodes
+    rungs.append(Rung("d", "fourrooms", "fixed_layout", protocol="fixed_layout", seeds=seeds))
     markov_only = {
         "unbounded": ((("encoder_bounded", False),), ()),
         "no_smooth": ((("lambda_smooth", 0.0),), ()),

@@ -32,7 +32,7 @@ from actlib.experiments import ladder as _ladder
 from actlib.experiments.thesis_numbers import TABLE_3_2
 
 __all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
-           "markov_verdict", "cnn_verdict", "acf_variant_verdict", "ceiling_verdict",
+           "markov_verdict", "cnn_verdict", "acf_variant_verdict", "protocol_verdict", "ceiling_verdict",
            "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
@@ -327,6 +327,22 @@ def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, 
             + _shift(effect(values, ref), "the change moves ACF's diag"))
 
 
+def protocol_verdict(records: Records, domain: str, protocol: str, change: str) -> str:
+    """Rung (d) with ``protocol`` on ``domain`` (``change`` says what it changes, e.g. "with one
+    fixed layout"): ACF against Markov on it, and how far it moves each method's diag against
+    rung (d) on our protocol."""
+    name, reference = _name("d", domain, protocol), _name("d", domain, "ours")
+    versus = _vs_markov(records, name)
+    if versus is None:
+        return f"rung (d) on {domain} {change} is not yet run"
+    shifts = []
+    for method, label in (("acf", "ACF's"), ("markov", "Markov's")):
+        values, ref = diag_by_seed(records, name, method), diag_by_seed(records, reference, method)
+        shifts.append(_shift(None if ref is None else effect(values, ref),
+                             f"the change moves {label} diag against our protocol"))
+    return f"{change}, {versus}; " + "; ".join(shifts)
+
+
 def ceiling_verdict(records: Records, domain: str, variant: str = _ladder.PROBE,
                     encoder: str = "ACF's encoder") -> str:
     """Rung (h) on ``domain``: the encoder trained on the true factors (the probe; ``variant``
@@ -418,6 +434,9 @@ def verdicts(records: Records) -> dict[str, str]:
             out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
 
         out[f"ch03_ladder_h_{domain}"] = ceiling_verdict(records, domain)
+        if _name("d", domain, "fixed_layout") in _ladder.ladder():
+            out[f"ch03_ladder_layout_{domain}"] = protocol_verdict(records, domain, "fixed_layout",
+                                                                   "with one fixed layout for every episode")
         if _name("h", domain, f"{_ladder.PROBE}_cnn") in _ladder.ladder():
             out[f"ch03_ladder_h_cnn_{domain}"] = ceiling_verdict(records, domain, f"{_ladder.PROBE}_cnn",
                                                                  "a CNN encoder in place of ACF's MLP")

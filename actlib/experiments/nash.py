@@ -28,22 +28,18 @@ import numpy as np
 
 from actlib.config import Mode, by_mode, check_mode
 from actlib.experiments.factorization import (
-    DOMAINS,
-    METHODS,
     TOY_DBN_DOMAINS,
     FactorizationCell,
     TrainedCell,
     make_cell,
-    n_factors,
     score_latents,
     summarise,
     train_cell,
-    training_execution,
 )
 from actlib.experiments.protocol import ChapterPlan, Run
 
-__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES", "runs",
-           "PLAN"]
+__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
+           "TABLE_4_1_GENERATOR", "table_cell", "runs", "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -165,34 +161,11 @@ def make_nash_cell(domain: str, *, mode: Mode | None = None, variants: Sequence[
 
 
 def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
-    """Phase 1: :func:`~actlib.experiments.factorization.train_cell` on the current generator; on
-    another, the same steps (data, method, ``fit``, subset of ``n_signal`` training transitions) with
-    the data of :func:`actlib.envs.collect.collect_domain`."""
-    if cell.generator == "current" and not cell.domain_overrides:
-        return train_cell(cell.pretrain, progress=progress, keep_train=cell.n_signal)
-    from actlib.envs.collect import collect_domain
-    from actlib.methods.acf import observation_mean
-    from actlib.train import fit
-
-    pretrain = cell.pretrain
-    start = time.perf_counter()
-    overrides = dict(cell.domain_overrides)
-    train = collect_domain(pretrain.domain, pretrain.n_train, seed=pretrain.data_seed, generator=cell.generator,
-                           **overrides)
-    evaluation = collect_domain(pretrain.domain, pretrain.n_eval, seed=pretrain.data_seed + 1,
-                                generator=cell.generator, **overrides)
-    n_actions = int(max(train.action.max(), evaluation.action.max())) + 1
-    collect_s = time.perf_counter() - start
-    method = METHODS[pretrain.method](n_factors(pretrain.domain), n_actions, train.obs.shape[1:],
-                                      input_mean=observation_mean(train.obs), **dict(pretrain.method_config))
-    data = {"obs": train.obs, "action": train.action, "next_obs": train.next_obs}
-    execution = training_execution(method, train.obs.shape[1:])
-    result = fit(method.loss, method.init, data, steps=pretrain.steps, batch_size=pretrain.batch_size,
-                 seeds=pretrain.seeds, learning_rate=pretrain.learning_rate, progress=progress,
-                 desc=f"{pretrain.method} on {pretrain.domain} ({cell.generator} generator)", **execution)
-    chosen = np.random.default_rng(pretrain.data_seed).permutation(len(train))[:cell.n_signal]
-    return TrainedCell(pretrain, method, result.params, evaluation, result.losses, collect_s,
-                       result.wall_time_s, train.take(np.sort(chosen)), result.resumed_from, execution)
+    """Phase 1: :func:`~actlib.experiments.factorization.train_cell` of the pretraining cell on the
+    Nash cell's generator and domain parameters, keeping ``n_signal`` training transitions."""
+    pretrain = dataclasses.replace(cell.pretrain, generator=cell.generator)
+    trained = train_cell(pretrain, progress=progress, keep_train=cell.n_signal, domain_overrides=cell.domain_overrides)
+    return trained._replace(cell=cell.pretrain)
 
 
 def _summaries(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -279,18 +252,40 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
 TABLE_4_3_DOMAINS = ("taxi", "doorkey")
 #: Baselines of §4.6.3 run on the toy DBN domains (ACF itself is the Nash cell's phase 1).
 BASELINES = ("gcl", "markov", "dms", "vae")
+#: The generator of Tables 4.1-4.2's toy domains (:data:`actlib.envs.toy_dbn.GENERATORS`): the
+#: reference one, rebuilt from Lachapelle et al.'s ingredients (issue 19); the current one stays a
+#: named variant, stored as ``ch4_<domain>_<method>`` and read by the chapter's diagnosis.
+TABLE_4_1_GENERATOR = "reference"
+
+
+def table_cell(domain: str, method: str = "nash", *, mode: Mode | None = None) -> Run:
+    """Chapter 4's cell of ``method`` (``"nash"`` or a baseline of :data:`BASELINES`) on ``domain``:
+    on a toy domain from :data:`TABLE_4_1_GENERATOR` (the Nash cell with every variant of Tables
+    4.1-4.2); on Taxi and DoorKey (Table 4.3) the Nash cell with the A+T adapter only."""
+    if domain in TABLE_4_3_DOMAINS:
+        if method != "nash":
+            raise ValueError(f"method: Table 4.3 runs the Nash cell only on {domain!r}; got {method!r}")
+        return make_nash_cell(domain, mode=mode, variants=("nash_at",))
+    if domain not in TOY_DBN_DOMAINS:
+        raise KeyError(f"domain: unknown Chapter 4 domain {domain!r}; known: "
+                       f"{', '.join((*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))}")
+    if method == "nash":
+        return make_nash_cell(domain, mode=mode, generator=TABLE_4_1_GENERATOR)
+    if method not in BASELINES:
+        raise ValueError(f"method: one of 'nash', {', '.join(map(repr, BASELINES))}; got {method!r}")
+    return make_cell(domain, method, mode=mode, generator=TABLE_4_1_GENERATOR)
 
 
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
-    """Chapter 4's runs: on each toy DBN domain, the Nash cell (ACF plus the six adapter variants
-    of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3), the A+T adapter only."""
+    """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
+    six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
+    the A+T adapter only."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
     if "nash" in wanted:  # the Nash cells first: they give ACF and every adapter variant
-        out += [make_nash_cell(domain, mode=mode, variants=("nash_at",) if domain in DOMAINS else None)
-                for domain in chosen]
-    out += [make_cell(domain, method, mode=mode) for domain in chosen if domain not in DOMAINS
+        out += [table_cell(domain, mode=mode) for domain in chosen]
+    out += [table_cell(domain, method, mode=mode) for domain in chosen if domain in TOY_DBN_DOMAINS
             for method in wanted if method != "nash"]
     return out
 
