@@ -232,7 +232,8 @@ def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     assert "under the" not in said["ch03_ladder_a_fourrooms"]  # no reference protocol to compare
     assert said["ch03_ladder_d_fourrooms"].startswith("on fourrooms's pixels, with our data ACF ties with Markov")
     assert "removing perception does" in said["ch03_ladder_conclusion_fourrooms"]
-    assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_unbounded_fourrooms" not in said
+    assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_combo_fourrooms" not in said
+    assert said["ch03_ladder_unbounded_fourrooms"].endswith("is not yet run")
     assert said["ch03_ladder_layout_fourrooms"].endswith("is not yet run")
     records["ch3_ladder_d_fourrooms_fixed_layout"] = _record([0.60, 0.70], [0.10, 0.12])
     said = report.verdicts(records)

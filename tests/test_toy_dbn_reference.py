@@ -164,3 +164,21 @@ def test_domain_overrides_enter_the_config_only_when_given():
     data = collect_domain("diagonal", 100, seed=0, sigma=0.01)
     from actlib.envs import collect
     np.testing.assert_array_equal(data.obs, collect("dbn_diagonal", 100, seed=0, sigma=0.01).obs)
+
+
+def test_adapter_ablations_change_only_the_adapter_and_are_named_by_it():
+    from actlib.experiments import toy_dbn_diagnosis as diagnosis
+
+    plain = diagnosis.diagnosis_cell("diagonal", "reference")
+    coupling = diagnosis.diagnosis_cell("diagonal", "reference", adapter=[("adapter_layers", 2)])
+    df = diagnosis.diagnosis_cell("diagonal", "reference", adapter=[("factor_disagreement", "K-1")])
+    assert coupling.adapter_layers == 2 and df.factor_disagreement == "K-1"
+    assert coupling.pretrain == plain.pretrain == df.pretrain  # the same ACF pretraining
+    assert len({plain.config_hash, coupling.config_hash, df.config_hash}) == 3
+    assert diagnosis._adapter(plain) == []
+    names = [diagnosis.result_name(c.domain, c.generator, c.domain_overrides, diagnosis._adapter(c))
+             for c in (plain, coupling, df)]
+    assert names == ["ch4_diagnosis_diagonal_reference", "ch4_diagnosis_diagonal_reference_layers2",
+                     "ch4_diagnosis_diagonal_reference_dfK-1"]
+    with pytest.raises(ValueError, match="adapter"):
+        diagnosis.diagnosis_cell("diagonal", "reference", adapter=[("adapter_hidden", 8)])

@@ -242,7 +242,7 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     # methods, so the encoder of pixels is tried for both.
     cnn = (("encoder", "cnn"),)
     rungs.append(Rung("b", "doorkey", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
-    for domain in ("doorkey", "taxi"):  # saturated tanh latents: a linear output instead
+    for domain in ("doorkey", "taxi", "fourrooms"):  # saturated tanh latents: a linear output instead
         rungs.append(Rung("b", domain, "unbounded", methods=(("acf", (("encoder_bounded", False),)),), seeds=seeds))
     # the two largest single changes on pixels together, on DoorKey
     both = (("encoder_bounded", False), ("n_negatives", None))

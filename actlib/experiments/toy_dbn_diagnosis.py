@@ -20,7 +20,10 @@ folder given by ``--backup-dir``. Command line::
         [--seeds 0] [--sigma S] [--step S] [--backup-dir DIR] [--list] [--resave DIR]
 
 ``--sigma S`` changes only the transition noise and ``--step S`` only the reference generator's
-residual step (single-ingredient ablations, stored with the suffixes ``_sigma<S>``, ``_step<S>``). It skips every (domain, generator) whose stored result has the current configuration hash.
+residual step (single-ingredient ablations, stored with the suffixes ``_sigma<S>``, ``_step<S>``).
+``--adapter-layers L`` (coupling layers of the bijective adapter instead of the linear one,
+suffix ``_layers<L>``) and ``--factor-disagreement K-1`` (Algorithm 2's ``d_f = K − 1``, suffix
+``_dfK-1``) change only the adapter phase (issue 19, item 2). It skips every (domain, generator) whose stored result has the current configuration hash.
 ``--resave DIR`` stores the backups found in ``DIR`` (after a failed ``save_result``) instead of
 running anything.
 """
@@ -38,7 +41,7 @@ from typing import Any
 from actlib.envs.toy_dbn import DOMAIN_NAMES, GENERATORS, check_generator
 from actlib.experiments.nash import NashCell, make_nash_cell, run_nash_cell
 
-__all__ = ["DIAGNOSIS_VARIANTS", "DIAGNOSIS_MODE", "SCORES", "diagnosis_cell", "result_name", "per_seed_scores",
+__all__ = ["DIAGNOSIS_VARIANTS", "DIAGNOSIS_MODE", "SCORES", "ADAPTER_OPTIONS", "diagnosis_cell", "result_name", "per_seed_scores",
            "run_diagnosis", "stored_diagnosis", "store_diagnosis", "main"]
 
 #: The adapter variants compared (Table 4.1's Nash A+T and weighted-sum A+T rows).
@@ -49,23 +52,34 @@ DIAGNOSIS_MODE = "quick"
 SCORES: tuple[str, ...] = ("diag", "off_mean", "off_max")
 
 
-def result_name(domain: str, generator: str, overrides: Sequence[tuple[str, float]] = ()) -> str:
+#: Adapter settings a diagnosis cell may change (NashCell fields) -> their short name in result names.
+ADAPTER_OPTIONS: dict[str, str] = {"adapter_layers": "layers", "factor_disagreement": "df"}
+
+
+def result_name(domain: str, generator: str, overrides: Sequence[tuple[str, float]] = (),
+                adapter: Sequence[tuple[str, Any]] = ()) -> str:
     """``ch4_diagnosis_<domain>_<generator>[_<parameter><value>...]`` (``domain`` with or without ``dbn_``),
-    e.g. ``ch4_diagnosis_diagonal_current_sigma0.01`` for a single-ingredient ablation."""
-    suffix = "".join(f"_{key}{value:g}" for key, value in overrides)
+    e.g. ``ch4_diagnosis_diagonal_current_sigma0.01`` for a single-ingredient ablation, or
+    ``ch4_diagnosis_diagonal_reference_layers2`` for an adapter one (:data:`ADAPTER_OPTIONS`)."""
+    suffix = "".join(f"_{key}{value:g}" for key, value in overrides) + "".join(
+        f"_{ADAPTER_OPTIONS[key]}{value}" for key, value in adapter)
     return f"ch4_diagnosis_{domain.removeprefix('dbn_')}_{check_generator(generator)}{suffix}"
 
 
 def diagnosis_cell(domain: str, generator: str, *, seeds: Sequence[int] = (0,),
-                   overrides: Sequence[tuple[str, float]] = ()) -> NashCell:
+                   overrides: Sequence[tuple[str, float]] = (), adapter: Sequence[tuple[str, Any]] = ()) -> NashCell:
     """The Nash-ACF cell of ``domain`` on ``generator``: quick-mode budget, :data:`DIAGNOSIS_VARIANTS`;
-    ``overrides`` change domain parameters (``NashCell.domain_overrides``, e.g. ``[("sigma", 0.01)]``)."""
+    ``overrides`` change domain parameters (``NashCell.domain_overrides``, e.g. ``[("sigma", 0.01)]``),
+    ``adapter`` the adapter's settings (keys of :data:`ADAPTER_OPTIONS`, e.g. ``[("adapter_layers", 2)]``)."""
     name = domain.removeprefix("dbn_")
     if name not in DOMAIN_NAMES:
         raise KeyError(f"domain: unknown toy DBN domain {domain!r}; known: {', '.join(DOMAIN_NAMES)}")
+    unknown = sorted(set(dict(adapter)) - set(ADAPTER_OPTIONS))
+    if unknown:
+        raise ValueError(f"adapter: unknown settings {unknown}; known: {sorted(ADAPTER_OPTIONS)}")
     return make_nash_cell(f"dbn_{name}", mode=DIAGNOSIS_MODE, variants=DIAGNOSIS_VARIANTS, seeds=tuple(seeds),
                           generator=check_generator(generator),
-                          domain_overrides=tuple((str(k), float(v)) for k, v in overrides))
+                          domain_overrides=tuple((str(k), float(v)) for k, v in overrides), **dict(adapter))
 
 
 def per_seed_scores(values: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
@@ -85,12 +99,18 @@ def run_diagnosis(cell: NashCell, *, progress: bool = False) -> dict[str, Any]:
             "scores": per_seed_scores(values), "nash": values}
 
 
+def _adapter(cell: NashCell) -> list[tuple[str, Any]]:
+    """The adapter settings of ``cell`` that differ from a plain diagnosis cell's (name order)."""
+    plain = make_nash_cell(cell.domain, mode=DIAGNOSIS_MODE)
+    return [(key, getattr(cell, key)) for key in ADAPTER_OPTIONS if getattr(cell, key) != getattr(plain, key)]
+
+
 def stored_diagnosis(cell: NashCell) -> dict[str, Any] | None:
     """The stored record of ``cell`` if it exists with the same configuration hash, else None."""
     from actlib.results import ResultIntegrityError, load_result
 
     try:
-        record = load_result(result_name(cell.domain, cell.generator, cell.domain_overrides))
+        record = load_result(result_name(cell.domain, cell.generator, cell.domain_overrides, _adapter(cell)))
     except (FileNotFoundError, ResultIntegrityError):
         return None
     return record if record["config"].get("config_hash") == cell.config_hash else None
@@ -104,7 +124,7 @@ def store_diagnosis(cell: NashCell, values: dict[str, Any], *, wall_time_s: floa
     """
     from actlib.results import save_result
 
-    name = result_name(cell.domain, cell.generator, cell.domain_overrides)
+    name = result_name(cell.domain, cell.generator, cell.domain_overrides, _adapter(cell))
     config = {**cell.as_config(), "config_hash": cell.config_hash}
     record = {"name": name, "values": values, "config": config, "seeds": list(cell.seeds),
               "wall_time_s": wall_time_s, "command": command, "provenance": origin}
@@ -143,6 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="override the transition noise std (a single-ingredient ablation)")
     parser.add_argument("--step", type=float, default=None,
                         help="override the reference generator's residual step (0: linear dynamics)")
+    parser.add_argument("--adapter-layers", type=int, default=None,
+                        help="coupling layers of the bijective adapter (default: the linear one)")
+    parser.add_argument("--factor-disagreement", choices=("K", "K-1"), default=None,
+                        help="the factor players' disagreement point d_f (default: K)")
     parser.add_argument("--backup-dir", type=Path, default=None, help="write each record here before storing it")
     parser.add_argument("--list", action="store_true", help="list the cells and whether they are stored")
     parser.add_argument("--resave", type=Path, default=None, metavar="DIR",
@@ -154,8 +178,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for generator in args.generators:
             overrides = [(key, value) for key, value in (("sigma", args.sigma), ("step", args.step))
                          if value is not None]
-            cell = diagnosis_cell(domain, generator, seeds=args.seeds, overrides=overrides)
-            name = result_name(domain, generator, cell.domain_overrides)
+            adapter = [(key, value) for key, value in (("adapter_layers", args.adapter_layers),
+                                                       ("factor_disagreement", args.factor_disagreement))
+                       if value is not None]
+            cell = diagnosis_cell(domain, generator, seeds=args.seeds, overrides=overrides, adapter=adapter)
+            name = result_name(domain, generator, cell.domain_overrides, _adapter(cell))
             if stored_diagnosis(cell) is not None:
                 print(f"{name}: stored, skipped", flush=True)
                 continue
@@ -165,7 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             origin = provenance()
             command = (f"python -m actlib.experiments.toy_dbn_diagnosis --domains {domain} "
                        f"--generators {generator} --seeds {' '.join(map(str, args.seeds))}"
-                       + "".join(f" --{key} {value:g}" for key, value in overrides))
+                       + "".join(f" --{key} {value:g}" for key, value in overrides)
+                       + "".join(f" --{key.replace('_', '-')} {value}" for key, value in adapter))
             start = time.perf_counter()
             values = run_diagnosis(cell)
             path = store_diagnosis(cell, values, wall_time_s=time.perf_counter() - start, command=command,
