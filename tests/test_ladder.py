@@ -215,6 +215,11 @@ def test_report_concludes_perception_when_the_mixed_factors_close_the_gap():
     assert "the images as this encoder sees them" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
     records["ch3_ladder_a_doorkey_ours"] = _record([0.30, 0.31], [0.35, 0.36])
     assert "not in the encoder of pixels" in report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+    # half of the gap closed without perception, yet no lead over Markov: both carry it
+    records["ch3_ladder_a_doorkey_ours"] = _record([0.40, 0.42], [0.40, 0.45])
+    said = report.verdicts(records)["ch03_ladder_conclusion_doorkey"]
+    assert "removing perception closes at least half of it (+0.235" in said and "ties with Markov" in said
+    assert "perception carries part of the gap and the objective" in said
 
 
 def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():

@@ -226,8 +226,10 @@ def _shift(change: tuple[float, bool, int] | None, what: str) -> str:
 def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str, tuple[float, bool, int]]) -> str:
     """Which rung carries ``domain``'s gap. A change on pixels that closes at least half of it outside
     the seed spread does. Otherwise rung (a) decides between perception (removing it closes half of
-    the gap outside the seed spread and ACF then beats Markov) and the objective (ACF neither beats
-    Markov nor reaches the thesis even without perception); else the ladder does not say. Where
+    the gap outside the seed spread and ACF then beats Markov), both (removing it closes half of the
+    gap, but ACF then neither beats Markov nor reaches the thesis) and the objective (ACF neither
+    beats Markov nor reaches the thesis even without perception, which closes less than half); else
+    the ladder does not say. Where
     perception is singled out, rung (h) splits it: if the encoder trained on the true factors reaches
     the thesis's score in every seed, the images and the encoder suffice and the objective's
     training of the encoder on pixels is what falls short; otherwise the images (for this encoder)
@@ -243,7 +245,13 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
         return text + "; rung (a) is not yet run"
     perception = effect(diag_by_seed(records, mixed), diag_by_seed(records, _name("d", domain, "ours")))
     versus = compare(acf, markov)
-    if perception and perception[1] and gap > 0 and perception[0] >= gap / 2 and versus == "beats":
+    closes = bool(perception and perception[1] and gap > 0 and perception[0] >= gap / 2)
+    if closes and versus != "beats" and np.mean(acf) < TABLE_3_2["acf"][domain]["diag"][0]:
+        verb = {"loses": "loses to", "ties": "ties with", "above": "is above", "below": "is below"}[versus]
+        return text + (f"; removing perception closes at least half of it ({perception[0]:+.3f}, outside the seed "
+                       f"spread), but without it ACF still {verb} Markov and stays below the thesis's diag: "
+                       "perception carries part of the gap and the objective, even on the true factors, the rest")
+    if closes and versus == "beats":
         text += (f", but removing perception does ({perception[0]:+.3f}, outside the seed spread), and "
                  "without it ACF beats Markov")
         probe = diag_seeds(records, _name("h", domain, _ladder.PROBE), _ladder.PROBE)
