@@ -45,6 +45,11 @@ output is one table (benchmark | figure | unit or note), every ratio computed in
   from the smallest to the largest size is within the spread of the repeats (timing noise).
   ``mi_matrix`` compiles nothing, so it gets no warm-up run at each size (one tiny call first
   pays scikit-learn's import); ``r2_matrix`` compiles once per shape, in the warm-up run.
+* ``workers``: the processes of ``reproduce --workers N`` (:func:`actlib.reproduce.one_core_pool`,
+  one per usable core, at most 2) each train the ``fit`` MLP at the same time, after a warm-up;
+  per worker, the CPU seconds of the whole process (every thread, ``getrusage``) per wall second
+  of the timed training, its core and its thread count. A worker confined to one core reads at
+  most 1.0 (less on a busy machine); one that spreads over several cores reads above it.
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ import numpy as np
 from actlib.train import fit
 
 #: Names ``--only`` accepts, in the order the table prints them.
-BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "loop", "nash", "metrics")
+BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "loop", "nash", "metrics", "workers")
 #: Cell budgets every throughput benchmark covers (:mod:`actlib.config`).
 MODES = ("quick", "full")
 #: Chapter 3 domains of the ``acf`` benchmark.
@@ -103,18 +108,25 @@ class _MLP(nn.Module):
         return nn.Dense(10)(x)
 
 
-def bench_fit(repeats: int, steps: int = 2_000, batch: int = 256) -> dict[str, float]:
+def _fit_problem(n: int = 8_192):
+    """``(loss, init, data)`` of the ``fit`` benchmark: the :class:`_MLP` regressing
+    ``tanh(x W)`` of ``n`` standard normal inputs ``[n, 64]`` onto 10 targets."""
     model = _MLP()
     rng = np.random.default_rng(0)
-    x = rng.standard_normal((8_192, 64)).astype(np.float32)
+    x = rng.standard_normal((n, 64)).astype(np.float32)
     data = {"x": x, "y": np.tanh(x @ rng.standard_normal((64, 10))).astype(np.float32)}
 
     def loss(params, b, key):
         return jnp.mean((model.apply(params, b["x"]) - b["y"]) ** 2)
 
+    return loss, lambda key: model.init(key, x[:1]), data
+
+
+def bench_fit(repeats: int, steps: int = 2_000, batch: int = 256) -> dict[str, float]:
+    loss, init, data = _fit_problem()
+
     def run():
-        return fit(loss, lambda k: model.init(k, x[:1]), data, steps=steps, batch_size=batch,
-                   chunk_size=steps, progress=False).params
+        return fit(loss, init, data, steps=steps, batch_size=batch, chunk_size=steps, progress=False).params
 
     first, median = _median_time(run, repeats)
     # Forward 2·B·(64·256 + 256·256 + 256·10) FLOP; backward about twice that.
@@ -530,6 +542,52 @@ def bench_metrics(repeats: int, *, ns: Sequence[int] = (1_000, 4_000, 16_000), k
 Row = tuple[str, str, str]
 
 
+def _worker_load(steps: int) -> dict[str, Any]:
+    """In a worker of :func:`bench_workers`: train the ``fit`` MLP for ``steps`` steps twice (a
+    warm-up that compiles, then the timed run); the timed run's CPU seconds (all threads of the
+    process) per wall second, the process's cores and its thread count."""
+    import resource
+
+    loss, init, data = _fit_problem()
+    run = lambda: fit(loss, init, data, steps=steps, batch_size=256, chunk_size=steps, progress=False)  # noqa: E731
+    run()
+    before, wall = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    run()
+    after, wall = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter() - wall
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    threads = len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else -1
+    return {"cpu_per_wall": cpu / wall, "wall_s": wall, "cores": cores, "threads": threads}
+
+
+def bench_workers(repeats: int, steps: int = 3_000, n_workers: int | None = None) -> dict[str, Any]:
+    """Per worker of :func:`actlib.reproduce.one_core_pool` (``n_workers``, default one per usable
+    core, at most 2), all training at once: the median and the largest CPU/wall ratio over
+    ``repeats`` rounds, its cores and threads (:func:`_worker_load`)."""
+    from actlib.reproduce import one_core_pool
+
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    n = n_workers or min(2, usable)
+    rounds: list[list[dict[str, Any]]] = []
+    with one_core_pool(n) as pool:
+        for _ in range(repeats):
+            futures = [pool.submit(_worker_load, steps) for _ in range(n)]
+            rounds.append(sorted((f.result() for f in futures), key=lambda r: r["cores"]))
+    out = {}
+    for index in range(n):
+        ratios = [round_[index]["cpu_per_wall"] for round_ in rounds]
+        out[f"worker {index}"] = {"median_cpu_per_wall": statistics.median(ratios), "max_cpu_per_wall": max(ratios),
+                                  "cores": rounds[-1][index]["cores"], "threads": rounds[-1][index]["threads"]}
+    return out
+
+
+def _rows_workers(by_worker: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    return [(f"{name} (cores {', '.join(map(str, f['cores']))}; {f['threads']} threads)",
+             f"{f['median_cpu_per_wall']:.2f} (max {f['max_cpu_per_wall']:.2f})",
+             "CPU s per wall s while all workers train (at most 1.0 on one core)")
+            for name, f in by_worker.items()]
+
+
 def _rows_fit(f: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return [
         ("fit: 64-256-256-10 MLP, batch 256, AdamW", f"{f['fit_steps_per_s']:,.0f}", "steps/s"),
@@ -641,6 +699,7 @@ _RUNNERS: dict[str, tuple[Callable[[int], Any], Callable[[Any, dict[str, Any]], 
     "loop": (bench_loop, _rows_loop),
     "nash": (bench_nash, _rows_nash),
     "metrics": (bench_metrics, _rows_metrics),
+    "workers": (bench_workers, _rows_workers),
 }
 
 

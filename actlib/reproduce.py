@@ -151,13 +151,21 @@ def _allowed_cores() -> tuple[int, ...]:
     return tuple(range(os.cpu_count() or 1))
 
 
-def _process_pool(tasks: dict, workers: int):
-    """Run ``compute_cell(*args)`` for each ``key: args`` in local processes, each pinned to its own
-    core (:func:`_one_core_worker`); yield ``(key, values, error)``."""
+def one_core_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` fresh (spawned) local processes, each pinned to its own core of those
+    this process may use, round-robin, with XLA single-threaded (:func:`_one_core_worker`): the
+    workers of ``--workers N``, and of ``python -m actlib.bench --only workers``, which measures
+    each one's CPU time per wall second."""
     context = multiprocessing.get_context("spawn")
     counter = context.Value("i", 0)
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
-                             initializer=_one_core_worker, initargs=(counter, _allowed_cores())) as pool:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_core_worker,
+                               initargs=(counter, _allowed_cores()))
+
+
+def _process_pool(tasks: dict, workers: int):
+    """Run ``compute_cell(*args)`` for each ``key: args`` in :func:`one_core_pool` processes; yield
+    ``(key, values, error)``."""
+    with one_core_pool(min(workers, len(tasks))) as pool:
         futures = {pool.submit(compute_cell, *args): key for key, args in tasks.items()}
         print(f"{len(futures)} cell(s) on {min(workers, len(tasks))} worker process(es), one core each",
               flush=True)

@@ -130,3 +130,19 @@ def test_only_runs_just_the_named_benchmarks(monkeypatch, capsys):
     assert "| benchmark" in out and "| fit figure" in out and "1.50" in out
     assert "nan" in out  # a figure swamped by noise prints as NaN, not as a number
     assert "metrics figure" not in out
+
+
+def test_workers_benchmark_pins_each_worker_to_its_own_core():
+    import os
+
+    usable = sorted(os.sched_getaffinity(0))
+    by_worker = bench.bench_workers(1, steps=20)
+    assert list(by_worker) == [f"worker {i}" for i in range(min(2, len(usable)))]
+    cores = [f["cores"] for f in by_worker.values()]
+    assert all(len(c) == 1 and c[0] in usable for c in cores)  # one core each, from this process's own
+    assert len({c[0] for c in cores}) == len(cores)            # and never the same core twice
+    for f in by_worker.values():
+        assert math.isfinite(f["median_cpu_per_wall"]) and f["median_cpu_per_wall"] > 0
+        assert f["threads"] >= 1
+    rows = bench._rows_workers(by_worker, {})
+    assert rows[0][0].startswith("worker 0 (cores ") and "CPU s per wall s" in rows[0][2]
