@@ -19,8 +19,9 @@ def _log_sigmoid(x):
     return -math.log1p(math.exp(-x))
 
 
-def _loop_losses(pair, act_e, logits, actions, noop, policy_correction=True):
-    """Algorithm 1, lines 7-12, written as literal loops over the batch and the actions."""
+def _loop_losses(pair, act_e, logits, actions, noop, policy_correction=True, zeta="density_ratio"):
+    """Algorithm 1, lines 7-12, written as literal loops over the batch and the actions (ζ of
+    line 8 with the classifier's action ``a``, or ``"as_written"`` with the transition's ``a^n``)."""
     n, n_actions = act_e.shape
     align = fwd = inv = pi = 0.0
     for i in range(n):
@@ -32,7 +33,8 @@ def _loop_losses(pair, act_e, logits, actions, noop, policy_correction=True):
         for a in range(n_actions):
             if a == noop:
                 continue
-            logit = (act_e[i, a] - act_e[i, noop]) + (prior[a] - prior[noop])
+            own = a if zeta == "density_ratio" else actions[i]
+            logit = (act_e[i, a] - act_e[i, noop]) + (prior[own] - prior[noop])
             if actions[i] == a:
                 align -= _log_sigmoid(logit)
             else:
@@ -40,8 +42,10 @@ def _loop_losses(pair, act_e, logits, actions, noop, policy_correction=True):
     return {"align": align / n, "fwd": fwd / n, "inv": inv / n, "pi": pi / n}
 
 
-@pytest.mark.parametrize("noop, policy_correction", [(0, True), (2, True), (0, False)])
-def test_losses_match_plain_loops(noop, policy_correction):
+@pytest.mark.parametrize("noop, policy_correction, zeta", [(0, True, "density_ratio"), (2, True, "density_ratio"),
+                                                          (0, False, "density_ratio"), (0, True, "as_written"),
+                                                          (2, True, "as_written")])
+def test_losses_match_plain_loops(noop, policy_correction, zeta):
     rng = np.random.default_rng(0)
     n, n_actions = 6, 4
     pair = rng.normal(size=(n, n)) * 2
@@ -49,8 +53,8 @@ def test_losses_match_plain_loops(noop, policy_correction):
     logits = rng.normal(size=(n, n_actions))
     actions = rng.integers(0, n_actions, n)
     got = acf_losses(jnp.asarray(pair), jnp.asarray(act_e), jnp.asarray(logits), jnp.asarray(actions),
-                     noop_action=noop, policy_correction=policy_correction)
-    expected = _loop_losses(pair, act_e, logits, actions, noop, policy_correction)
+                     noop_action=noop, policy_correction=policy_correction, zeta=zeta)
+    expected = _loop_losses(pair, act_e, logits, actions, noop, policy_correction, zeta)
     for name, value in expected.items():
         np.testing.assert_allclose(float(got[name]), value, rtol=1e-5, err_msg=name)
 
@@ -162,3 +166,18 @@ def test_candidate_index_puts_the_positive_first():
     assert sampled.shape == (50, 8) and np.array_equal(sampled[:, 0], np.arange(50))
     assert np.all(sampled[:, 1:] != np.arange(50)[:, None])  # negatives are other transitions
     assert np.all((sampled >= 0) & (sampled < 50))
+
+
+def test_the_two_readings_of_zeta_differ_only_off_the_transitions_own_action():
+    rng = np.random.default_rng(3)
+    pair, act_e, logits = (jnp.asarray(rng.normal(size=shape)) for shape in ((6, 6), (6, 4), (6, 4)))
+    actions = jnp.asarray(rng.integers(1, 4, 6))
+    both = [acf_losses(pair, act_e, logits, actions, zeta=z) for z in ("density_ratio", "as_written")]
+    assert float(both[0]["align"]) != pytest.approx(float(both[1]["align"]))
+    for name in ("fwd", "inv", "pi"):
+        assert float(both[0][name]) == pytest.approx(float(both[1][name]))
+    uniform = jnp.zeros((6, 4))  # a uniform policy makes every ζ zero under either reading
+    assert float(acf_losses(pair, act_e, uniform, actions, zeta="as_written")["align"]) == pytest.approx(
+        float(acf_losses(pair, act_e, uniform, actions)["align"]))
+    with pytest.raises(ValueError, match="zeta"):
+        ACFConfig(2, 3, zeta="posterior")

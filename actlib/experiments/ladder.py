@@ -20,7 +20,9 @@ evaluation) and is stored as ``data/results/ch3_ladder_<rung>_<domain>_<variant>
   ``|z| > 0.99`` on every evaluation frame, a binary code; on DoorKey also linear latents with all
   in-batch negatives (rung c), the two together.
 * (e) the latent noise std of Algorithm 1 (line 3) and the weight ``λ_align``.
-* (f) the two readings of ζ (Eq. 3.13): not defined here, it needs an ACF option.
+* (f) the two readings of ζ (Eq. 3.13), Taxi and DoorKey: ``zeta="as_written"`` (Algorithm 1,
+  line 8: the transition's own action in ζ for every classifier) against the Table 3.2 cell's
+  density-ratio reading (:class:`actlib.methods.acf.ACFConfig`).
 * (h) the encoder's ceiling (DoorKey, Taxi and FourRooms): ACF's encoder trained with the true factors as
   targets (:mod:`actlib.methods.supervised`, method name ``"supervised"``) on rung (d)'s data at
   the same budget: how much of each factor that encoder can read off these images at all; on
@@ -247,6 +249,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     # the two largest single changes on pixels together, on DoorKey
     both = (("encoder_bounded", False), ("n_negatives", None))
     rungs.append(Rung("b", "doorkey", "unbounded_all_negatives", methods=(("acf", both),), seeds=seeds))
+    for domain in ("taxi", "doorkey"):  # Algorithm 1's line 8 as written
+        rungs.append(Rung("f", domain, "zeta_as_written", methods=(("acf", (("zeta", "as_written"),)),), seeds=seeds))
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
     for domain in ("doorkey", "taxi", "fourrooms"):
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))

@@ -451,6 +451,9 @@ def verdicts(records: Records) -> dict[str, str]:
         if _name("b", domain, "unbounded") in _ladder.ladder():
             out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
                 records, domain, "b", "unbounded", "with linear latents instead of tanh")
+        if _name("f", domain, "zeta_as_written") in _ladder.ladder():
+            out[f"ch03_ladder_zeta_{domain}"] = acf_variant_verdict(
+                records, domain, "f", "zeta_as_written", "with ζ as Algorithm 1's line 8 writes it")
         if domain == "doorkey":
             out["ch03_ladder_combo_doorkey"] = acf_variant_verdict(
                 records, domain, "b", "unbounded_all_negatives",

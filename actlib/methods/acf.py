@@ -25,7 +25,9 @@ with, writing ``E_ij(a) = Σ_k E^k(z'^{k,j}, a, z^i)`` for noisy latents (line 3
 A note on ζ: Algorithm 1 (line 8) writes ``π(a_n | z^n)`` in the numerator. The Bayes-optimal
 logit of "this transition was produced by ``a`` rather than ``a0``" is
 ``log r_a + log π(a | z) − log π(a0 | z)``, which uses the classifier's own action ``a``; the two
-readings agree on the positive term (``a = a^n``). We implement the density-ratio reading.
+readings agree on the positive term (``a = a^n``). We implement the density-ratio reading by
+default; ``zeta="as_written"`` gives every classifier of transition n the same
+``ζ^n = log π(a^n | z^n) − log π(a0 | z^n)`` of line 8 (Chapter 3's diagnosis ladder, rung f).
 The classifier of ``a0`` itself has the constant logit 0 and is left out (|A| − 1 classifiers).
 """
 
@@ -47,7 +49,11 @@ from actlib.methods._config import check_config_numbers, check_loss_weights
 from actlib.nn import FactorEnergies, PolicyHead, make_encoder
 from actlib.nn.encoders import ENCODER_KINDS
 
-__all__ = ["ACFConfig", "ACF", "acf", "acf_losses", "ACFModel", "candidate_index", "observation_mean"]
+__all__ = ["ACFConfig", "ACF", "acf", "acf_losses", "ACFModel", "candidate_index", "observation_mean",
+           "ZETA_READINGS"]
+
+#: Readings of ζ (Eq. 3.13) in L_align; see the module docstring.
+ZETA_READINGS = ("density_ratio", "as_written")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +72,9 @@ class ACFConfig:
         encoder_hidden: MLP hidden widths of the encoder (the CNN's dense part for images).
         encoder_bounded: ``tanh`` on the latents (the default, as the Markov baseline's encoder);
             False leaves them linear (Algorithm 1 does not say which).
+        zeta: the reading of ζ (Eq. 3.13) in L_align, one of :data:`ZETA_READINGS`:
+            ``"density_ratio"`` (default, ζ_a with the classifier's own action) or ``"as_written"``
+            (Algorithm 1, line 8: ζ^n with the transition's action, the same for every classifier).
         energy_width, context_hidden, next_hidden: sizes of each factor's energy network.
         policy_hidden: hidden widths of the policy head.
 
@@ -88,6 +97,7 @@ class ACFConfig:
     encoder: str = "mlp"
     encoder_hidden: Sequence[int] = (256, 256)
     encoder_bounded: bool = True
+    zeta: str = "density_ratio"
     energy_width: int = 64
     context_hidden: Sequence[int] = (64,)
     next_hidden: Sequence[int] = (32,)
@@ -104,6 +114,7 @@ class ACFConfig:
         checks.non_negative("noise_std", self.noise_std)
         check_loss_weights(self, ("lambda_align", "lambda_fwd", "lambda_inv", "lambda_pi"))
         checks.one_of("encoder", self.encoder, ENCODER_KINDS)
+        checks.one_of("zeta", self.zeta, ZETA_READINGS)
 
 
 class ACFModel(nn.Module):
@@ -168,7 +179,7 @@ def candidate_index(key, n: int, n_negatives: int | None) -> jax.Array:
 
 
 def acf_losses(pair_energy, action_energy, policy_logits, actions, *, noop_action: int = 0,
-               policy_correction: bool = True) -> dict[str, jax.Array]:
+               policy_correction: bool = True, zeta: str = "density_ratio") -> dict[str, jax.Array]:
     """The four losses of Algorithm 1 (lines 7-12) from the energy arrays.
 
     Args:
@@ -179,6 +190,8 @@ def acf_losses(pair_energy, action_energy, policy_logits, actions, *, noop_actio
         actions: ``int [N]`` actions of the transitions.
         noop_action: index of a0.
         policy_correction: include ``sg(ζ_a)`` and the ``sg(π)`` prior (False: "No Policy").
+        zeta: ``"density_ratio"`` (``ζ_a = log π(a | z^n) − log π(a0 | z^n)``, ``[N, |A|]``) or
+            ``"as_written"`` (``ζ^n = log π(a^n | z^n) − log π(a0 | z^n)``, ``[N, 1]``, line 8).
 
     Returns:
         ``{"align", "fwd", "inv", "pi"}``, each a scalar averaged over the batch.
@@ -192,9 +205,11 @@ def acf_losses(pair_energy, action_energy, policy_logits, actions, *, noop_actio
     pi = optax.softmax_cross_entropy_with_integer_labels(policy_logits, actions)
 
     log_ratio = action_energy - action_energy[:, noop_action:noop_action + 1]     # log r_a
-    zeta = prior - prior[:, noop_action:noop_action + 1]                            # ζ_a
+    zeta_a = prior - prior[:, noop_action:noop_action + 1]                          # ζ_a  [N, A]
+    if zeta == "as_written":                                                        # ζ^n  [N, 1]
+        zeta_a = jnp.take_along_axis(zeta_a, actions[:, None], axis=-1)
     labels = jax.nn.one_hot(actions, n_actions)
-    per_classifier = optax.sigmoid_binary_cross_entropy(log_ratio + zeta, labels)   # [N, A]
+    per_classifier = optax.sigmoid_binary_cross_entropy(log_ratio + zeta_a, labels)  # [N, A]
     keep = jnp.arange(n_actions) != noop_action
     align = jnp.sum(jnp.where(keep, per_classifier, 0.0), axis=-1)
     return {"align": align.mean(), "fwd": fwd.mean(), "inv": inv.mean(), "pi": pi.mean()}
@@ -250,7 +265,7 @@ def acf(config: ACFConfig, obs_shape: Sequence[int], *, input_mean=None) -> ACF:
         candidates = candidate_index(negatives_key, z.shape[0], config.n_negatives)
         terms = model.apply(params, z, actions, z_next, candidates, method=ACFModel.terms)
         parts = acf_losses(*terms, actions, noop_action=config.noop_action,
-                           policy_correction=config.policy_correction)
+                           policy_correction=config.policy_correction, zeta=config.zeta)
         total = (config.lambda_align * parts["align"] + config.lambda_fwd * parts["fwd"]
                  + config.lambda_inv * parts["inv"] + config.lambda_pi * parts["pi"])
         return total, parts
