@@ -180,9 +180,9 @@ def test_a_run_first_clears_what_killed_writes_left(ran, monkeypatch, capsys):
 
 
 def test_only_runs_the_named_cells_and_refuses_names_outside_the_plan(ran, capsys):
-    assert reproduce.run("ch4", mode="quick", only=["ch4_dbn_diagonal_gcl_quick", "ch4_taxi_nash_quick"],
-                         progress=False) == ["ch4_taxi_nash_quick", "ch4_dbn_diagonal_gcl_quick"]
-    assert sorted(ran) == ["ch4_dbn_diagonal_gcl", "ch4_taxi_nash"]
+    assert reproduce.run("ch4", mode="quick", only=["ch4_dbn_diagonal_gcl_reference_quick", "ch4_taxi_nash_quick"],
+                         progress=False) == ["ch4_taxi_nash_quick", "ch4_dbn_diagonal_gcl_reference_quick"]
+    assert sorted(ran) == ["ch4_dbn_diagonal_gcl_reference", "ch4_taxi_nash"]
     rows = reproduce.plan("ch4", mode="quick", only=["ch4_taxi_nash_quick"])
     assert [(row["name"], row["status"]) for row in rows] == [("ch4_taxi_nash_quick", "stored")]
     err = _usage_error(["ch4", "--mode", "quick", "--only", "ch4_taxi_nash"], capsys)  # the full-mode name
