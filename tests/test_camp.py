@@ -193,3 +193,29 @@ def test_experiment_cells_and_curve_arrays():
     np.testing.assert_allclose(c["camp"]["steps"], [20, 30])
     np.testing.assert_allclose(c["camp"]["success_mean"], [0.5, 1.0])
     np.testing.assert_allclose(c["ddqn"]["success_std"], [0.25, 0.25])
+
+
+def test_goal_accuracy_counts_recall_and_false_positives():
+    from actlib.experiments import camp as ch5
+
+    scores = ch5.goal_accuracy([True, False, True, False], [True, True, False, False])
+    assert scores == {"goal_recall": 0.5, "goal_false_positive_rate": 0.5, "goal_arrivals": 2}
+    assert ch5.goal_accuracy([False, True], [False, False])["goal_recall"] is None  # no arrival to recall
+    with pytest.raises(ValueError, match="predicted and reached"):
+        ch5.goal_accuracy([True], [True, False])
+
+
+def test_transition_error_is_zero_for_a_perfect_model_and_normalised_by_the_spread():
+    from types import SimpleNamespace
+
+    from actlib.experiments import camp as ch5
+
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(200, 2)).astype(np.float32)
+    shift = np.float32(0.5)
+    data = SimpleNamespace(obs=obs, next_obs=obs + shift, option=np.zeros(200, np.int32))
+    model = SimpleNamespace(encode=lambda params, x: x, transition=lambda params, z, o: (z + shift, None))
+    error = ch5.transition_error(model, None, data)
+    spread = ((data.next_obs - data.next_obs.mean(0)) ** 2).sum(-1).mean()
+    assert error["model_nmse"] == pytest.approx(0.0, abs=1e-9)
+    assert error["identity_nmse"] == pytest.approx(2 * shift**2 / spread, rel=1e-5)

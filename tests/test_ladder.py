@@ -240,6 +240,11 @@ def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_combo_fourrooms" not in said
     assert said["ch03_ladder_unbounded_fourrooms"].endswith("is not yet run")
     assert said["ch03_ladder_layout_fourrooms"].endswith("is not yet run")
+    assert said["ch03_ladder_cnn_fourrooms"].endswith("(a CNN encoder for ACF and Markov) is not yet run")
+    records["ch3_ladder_b_fourrooms_cnn"] = _record([0.70, 0.75], [0.20, 0.25])
+    cnn = report.verdicts(records)["ch03_ladder_cnn_fourrooms"]
+    assert cnn.startswith("with a CNN encoder on fourrooms's pixels, ACF beats Markov")
+    assert "the CNN moves ACF's diag against the MLP encoder by +0.670" in cnn
     records["ch3_ladder_d_fourrooms_fixed_layout"] = _record([0.60, 0.70], [0.10, 0.12])
     said = report.verdicts(records)
     layout = said["ch03_ladder_layout_fourrooms"]

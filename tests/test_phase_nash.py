@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from actlib.experiments.nms import phase_toy_signals
+from actlib.results import load_result
 from actlib.methods.nash_acf import pull_back
 from actlib.methods.phase_nash import (
     PhaseNashConfig,
@@ -118,9 +119,15 @@ def test_chapter6_cells_protocol():
     """The reproduce protocol of actlib.experiments.nms: names, hashes, modes, bad input."""
     from actlib.experiments.nms import CubeCell, TaxiPhaseCell, runs
 
-    quick, full = runs("quick"), runs("full")
-    assert [c.name for c in quick] == ["ch6_taxi_nms", "ch6_cube_double_nms"]
-    assert [c.name for c in full] == ["ch6_taxi_nms", "ch6_cube_double_nms", "ch6_cube_triple_nms"]
+    quick, full = runs("quick"), runs("full", methods=["nms"])
+    assert [c.name for c in quick] == ["ch6_taxi_nms", "ch6_cube_double_nms"]  # no curves in quick mode
+    assert [c.name for c in full] == ["ch6_taxi_nms", "ch6_taxi_nms_tuned", "ch6_cube_double_nms", "ch6_cube_triple_nms"]
+    tuned = full[1]
+    assert tuned.pretrain.tuned == "ch3_taxi_acf_quick" and tuned.seeds == (0, 1, 2, 3, 4)
+    assert tuned.pretrain.config_hash == load_result("ch3_taxi_acf_tuned")["config"]["config_hash"]  # Chapter 3's cell
+    curves = [c.name for c in runs("full", methods=["curve"])]
+    assert curves == [f"ch6_curve_cube_{n}_k{k}" for n in ("double", "triple") for k in ("1", "1_5", "1_5_10")]
+    assert [c.name for c in runs("full")] == [c.name for c in full] + curves
     assert isinstance(quick[0], TaxiPhaseCell) and isinstance(quick[1], CubeCell)
     assert quick[1].config_hash != full[1].config_hash
     assert quick[1].config_hash == runs("quick", domains=["cube-double"])[0].config_hash
@@ -131,3 +138,27 @@ def test_chapter6_cells_protocol():
         runs("quick", methods=["gcl"])
     with pytest.raises(KeyError):
         CubeCell("cube-single", (0,), 10, 10, (1,), 1)
+
+
+def test_cube_curve_cells_check_their_input_and_name_their_kappas():
+    from actlib.experiments.nms_curves import CubeCurveCell
+
+    cell = CubeCurveCell("cube-double", (1, 5))
+    assert cell.name == "ch6_curve_cube_double_k1_5" and cell.seeds == (0,) and cell.steps == 4_000
+    assert cell.as_config()["scored_on"].startswith("validation")
+    assert cell.config_hash != CubeCurveCell("cube-double", (1, 5, 10)).config_hash
+    with pytest.raises(KeyError, match="cube-single"):
+        CubeCurveCell("cube-single", (1,))
+    for bad in ({"kappas": ()}, {"kappas": (5, 1)}, {"checkpoints": (0, 10)}, {"adapter_checkpoints": (10, 10)}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            CubeCurveCell("cube-double", **{"kappas": (1,), **bad})
+
+
+def test_plateau_is_the_first_checkpoint_near_the_best():
+    from actlib.experiments.nms_curves import plateau
+
+    assert plateau([250, 500, 1000, 2000], [0.10, 0.30, 0.39, 0.40]) == 1000  # 0.39 >= 0.40 - 0.02
+    assert plateau([250, 500], [0.5, 0.1]) == 250
+    assert plateau([], []) is None
+    with pytest.raises(ValueError, match="length"):
+        plateau([1, 2], [0.1])

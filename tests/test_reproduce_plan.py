@@ -84,7 +84,7 @@ def test_all_with_one_chapters_domain_runs_that_chapters_cells_and_invents_none(
     assert reproduce.run("all", mode="full", domains=["grid2d"], progress=False) == names
     assert ran == names  # no ch4_grid2d_nash, no KeyError from Chapter 5 after Chapter 3's cells
     under_all = [row["name"] for row in reproduce.plan("all", mode="full", domains=["taxi"], methods=["nms"])]
-    assert under_all == ["ch6_taxi_nms"]
+    assert under_all == ["ch6_taxi_nms"]  # ACTLIB_DATA is empty: no finished search, no tuned Taxi cell
 
 
 def test_a_chapter_module_giving_one_cell_twice_is_refused_before_any_cell(ran, monkeypatch):

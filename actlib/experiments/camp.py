@@ -15,7 +15,11 @@ One :class:`CAMPCell` is one domain at one budget. :func:`run_cell`
 5. runs the same DDQN directly in the ground option MDP (the baseline of §5.4.2);
 6. after every round, evaluates both greedy policies on fresh ground episodes: success rate vs
    ground environment steps (Σ κ, primitive steps). CAMP's curve starts at the dataset's steps
-   (the pretraining offset, the grey area of Fig. 5.3).
+   (the pretraining offset, the grey area of Fig. 5.3);
+7. diagnoses where CAMP's plan can go wrong (issue 20): per round, the same greedy policy's success
+   in imagination next to its ground success, and the goal model's recall and false-positive rate
+   on the round's fresh ground labels (:func:`goal_accuracy`); per seed, the abstract transition
+   model's one-option error on held-out executions (:func:`transition_error`).
 
 What differs from the thesis, on purpose and said in the chapter: the ground DDQN baseline
 observes the true state ``(x, y, ẋ, ẏ)`` instead of pixels (a *stronger* baseline); budgets are
@@ -44,7 +48,7 @@ from actlib.metrics import mi_matrix
 from actlib.train import fit
 
 __all__ = ["AntmazeCell", "run_antmaze_cell", "CAMPCell", "DOMAINS", "METHODS", "THESIS_FIG_5_3", "THESIS_FIG_5_2", "PinballOptionBatch", "curve_arrays",
-           "TupleBatch", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
+           "TupleBatch", "goal_accuracy", "transition_error", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
 
 DOMAINS = ("pinball",)
 METHODS = ("camp",)
@@ -437,7 +441,7 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
                             learning_starts=256), camp_ground.obs_dim, 4)
     pretrain_steps = float(data.duration.sum())
     state, buffer, decisions, ground_steps = None, None, 0, 0.0
-    camp_curve = []
+    camp_curve, diagnostics = [], []
     for r in range(cell.rounds):
         imagined = LatentBatchEnv(model, params, z_start, goal_model, n_envs=cell.n_envs,
                                   max_options=cell.max_options)
@@ -447,10 +451,17 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
         z, reached, steps = _rollout(camp_ground, agent, state.params, cell.rollout_decisions, epsilon=0.1,
                                      seed=seed * 1_000 + 500 + r)
         ground_steps += steps
+        # the abstract MDP the round planned in: its goal model on fresh ground labels, its own verdict on the policy
+        goal_scores = goal_accuracy(goal_model(z), reached)
+        dreamed = evaluate(LatentBatchEnv(model, params, z_start, goal_model, n_envs=cell.n_eval,
+                                          max_options=cell.max_options),
+                           agent, state.params, seed=10_000 + seed * 100 + r, max_decisions=cell.max_options)
         goal_model = goal_model.with_data(z, reached)
         success = evaluate(camp_eval, agent, state.params, seed=10_000 + seed * 100 + r,
                            max_decisions=cell.max_options)
         camp_curve.append((pretrain_steps + ground_steps, float(success.mean())))
+        diagnostics.append({"round": r, "ground_success": float(success.mean()),
+                            "imagined_success": float(dreamed.mean()), **goal_scores})
 
     ground = PinballOptionBatch(cell.layout, goal, **ground_kwargs)
     ground_eval = PinballOptionBatch(cell.layout, goal, **eval_kwargs)
@@ -467,7 +478,43 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
                            max_decisions=cell.max_options)
         ddqn_curve.append((steps_total, float(success.mean())))
     return {"camp": camp_curve, "ddqn": ddqn_curve, "pretrain_steps": pretrain_steps,
-            "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum())}
+            "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum()), "camp_rounds": diagnostics}
+
+
+def goal_accuracy(predicted, reached) -> dict[str, Any]:
+    """How well ``G^φ_task`` (the kNN goal model) labelled ground executions it had not seen.
+
+    Args:
+        predicted, reached: ``bool [M]``: the goal model's vote and whether the ground execution
+            really ended in the goal.
+
+    Returns:
+        ``goal_recall`` (share of real goal arrivals voted "goal", None without any),
+        ``goal_false_positive_rate`` (share of the others voted "goal"), ``goal_arrivals`` (M₊).
+    """
+    predicted, reached = np.asarray(predicted, bool), np.asarray(reached, bool)
+    if predicted.shape != reached.shape or predicted.ndim != 1:
+        raise ValueError(f"predicted and reached must be bool [M] of one shape; got {predicted.shape}, {reached.shape}")
+    positives, negatives = int(reached.sum()), int((~reached).sum())
+    return {"goal_recall": float(predicted[reached].mean()) if positives else None,
+            "goal_false_positive_rate": float(predicted[~reached].mean()) if negatives else None,
+            "goal_arrivals": positives}
+
+
+def transition_error(model, params, data) -> dict[str, float]:
+    """The abstract transition model's one-option error on option executions ``data``.
+
+    ``model_nmse``: ``E||μ̂(z, o) − z'||² / E||z' − E z'||²`` with ``z, z'`` the encoded start and end
+    observations and ``μ̂`` the mean of ``T̂(· | z, o)``; ``identity_nmse`` is the same for the
+    predictor ``z' ≈ z`` (the residual model's starting point): a model that learned anything sits
+    below it.
+    """
+    encode = jax.jit(model.encode)
+    z, z_next = np.asarray(encode(params, jnp.asarray(data.obs))), np.asarray(encode(params, jnp.asarray(data.next_obs)))
+    mean, _ = model.transition(params, jnp.asarray(z), jnp.asarray(data.option, jnp.int32))
+    spread = float(((z_next - z_next.mean(0)) ** 2).sum(-1).mean())
+    return {"model_nmse": float(((np.asarray(mean) - z_next) ** 2).sum(-1).mean()) / spread,
+            "identity_nmse": float(((z - z_next) ** 2).sum(-1).mean()) / spread}
 
 
 def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
@@ -494,10 +541,11 @@ def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
 
     t = time.perf_counter()
     encode = jax.jit(model.encode)
-    mi, sample = [], None
+    mi, sample, model_error = [], None, []
     for params in per_seed:
         z = np.asarray(encode(params, jnp.asarray(heldout.obs)))
         mi.append(mi_matrix(heldout.state, z).tolist())
+        model_error.append(transition_error(model, params, heldout))
         if sample is None:
             sample = {"z": z[:300].round(4).tolist(), "state": heldout.state[:300].round(4).tolist()}
     timing["mi"] = time.perf_counter() - t
@@ -525,7 +573,7 @@ def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
         "initiation_accuracy": [float(fitted.aux["initiation_accuracy"][:, -100:].mean()),
                                 float(fitted.aux["initiation_accuracy"][:, -100:].std())],
     }
-    return {"summary": summary, "mi_matrix": mi, "factor_names": list(data.factor_names),
+    return {"summary": summary, "mi_matrix": mi, "transition_error": model_error, "factor_names": list(data.factor_names),
             "goals": goals.tolist(), "curves": curves, "latent_sample": sample,
             "loss_history": {k: fitted.aux[k][0, :: max(1, cell.camp_steps // 100)].tolist()
                              for k in ("info", "transition", "initiation", "reward", "duration")},

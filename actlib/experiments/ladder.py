@@ -256,6 +256,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))
     # FourRooms' MLP probe stays below the thesis's ACF: does a CNN read the 3 px agent better?
     rungs.append(Rung("h", "fourrooms", f"{PROBE}_cnn", methods=((PROBE, cnn),), seeds=seeds))
+    # it does (probe 0.999): so both methods are trained with it, as on DoorKey
+    rungs.append(Rung("b", "fourrooms", "cnn", methods=(("acf", cnn), ("markov", cnn)), seeds=seeds))
     # FourRooms (thesis: ACF 0.792, every baseline <= 0.151): our protocol with and without perception
     for rung, inputs in (("a", "mixed_factors"), ("d", "pixels")):
         rungs.append(Rung(rung, "fourrooms", "ours", inputs=inputs, seeds=seeds))

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from actlib.experiments.factorization import FactorizationCell, make_cell, summa
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "runs",
-           "PLAN", "make_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
+           "PLAN", "CubeProblem", "cube_problem", "score_cube_seed", "make_taxi_cell", "make_tuned_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
 
 # Thesis Table 6.1: Taxi (K = 6), corrected nonlinear R² per checkpoint seed (106, 107, 108, 110)
 # and the mean ± std the thesis prints.
@@ -84,7 +84,9 @@ class TaxiPhaseCell(Run):
     """ACF on Taxi, then Nash-ACF and phase-conditioned (riding) Nash adapters per seed.
 
     Attributes:
-        pretrain: the ACF cell (Chapter 3's Taxi budget of the mode).
+        pretrain: the ACF cell: Chapter 3's untuned Taxi ACF at 3k steps (``ch6_taxi_nms``), or
+            Chapter 3's tuned Taxi ACF, the random search's pick with its five seeds
+            (``ch6_taxi_nms_tuned``, :func:`make_tuned_taxi_cell`).
         adapter_steps, adapter_batch_size, adapter_learning_rate: each adapter's budget (AdamW).
         n_signal: training transitions at which the frozen signals are computed.
     """
@@ -95,7 +97,9 @@ class TaxiPhaseCell(Run):
     adapter_learning_rate: float = 3e-3
     n_signal: int = 8_192
 
-    name = "ch6_taxi_nms"
+    @property
+    def name(self) -> str:
+        return "ch6_taxi_nms" + ("_tuned" if self.pretrain.tuned else "")
 
     def __post_init__(self):
         if self.pretrain.domain != "taxi" or self.pretrain.method != "acf":
@@ -270,70 +274,129 @@ def cube_batch(data, kappas):
                          mask=seg.action_mask), seg
 
 
+class CubeProblem(NamedTuple):
+    """A cube domain made ready for NMS-ACF (:func:`cube_problem`): its training segments, its
+    scoring set, its factor blocks and baselines, and the segments its adapters are fitted on.
+
+    Attributes:
+        batch: the training segments (:func:`cube_batch`); method: the energy model (untrained).
+        scoring: the collected data the blocks are scored on (``state [N, d_s]``, ``obs``).
+        blocks: factor column blocks; baseline: their baselines b_j (Eq. 4.32 on blocks).
+        signal_batch: ``n_signal`` training segments for the adapter's signals; phase_index: their
+            phases relabelled ``0..P-1`` over ``present``, the phases seen; names: every phase's name.
+    """
+
+    batch: dict[str, np.ndarray]
+    method: Any
+    scoring: Any
+    blocks: list[list[int]]
+    baseline: np.ndarray
+    signal_batch: dict[str, np.ndarray]
+    phase_index: np.ndarray
+    present: np.ndarray
+    names: tuple[str, ...]
+    factor_blocks: tuple[str, ...]
+    phase_counts_train: list[int]
+
+
+def cube_problem(env_name: str, *, n_train: int, n_score: int, kappas: Sequence[int], n_signal: int,
+                 data_seed: int, score_seed: int, model_config: Mapping[str, Any] = ()) -> CubeProblem:
+    """Collect ``env_name``'s training data (seed ``data_seed``) and scoring data (``score_seed``:
+    ``data_seed + 1`` for the reported set, ``data_seed + 2`` for a validation set) and set up the
+    energy model and the adapter's signal segments."""
+    from actlib.envs.cube import collect_cube, phase_names
+    from actlib.methods.nms_acf import NMSACFConfig, nms_acf
+    from actlib.metrics import baseline_r2
+
+    train = collect_cube(env_name, n_train, seed=data_seed)
+    scoring = collect_cube(env_name, n_score, seed=score_seed)
+    batch, seg = cube_batch(train, kappas)
+    names = phase_names(len(train.factor_blocks) - 1)
+    blocks = [list(b) for b in train.factor_blocks.values()]
+    config = NMSACFConfig(n_factors=len(blocks), block=3, action_dim=batch["action"].shape[-1],
+                          max_steps=max(kappas), n_phases=len(names), **dict(model_config))
+    chosen = np.sort(np.random.default_rng(data_seed).permutation(len(seg))[:n_signal])
+    signal_batch = {k: v[chosen] for k, v in batch.items()}
+    present = np.unique(signal_batch["phase"])
+    return CubeProblem(batch=batch, method=nms_acf(config, batch["obs"].shape[1]), scoring=scoring, blocks=blocks,
+                       baseline=baseline_r2(scoring.state, s_blocks=blocks, seed=data_seed),
+                       signal_batch=signal_batch,
+                       phase_index=np.searchsorted(present, signal_batch["phase"]).astype(np.int32),
+                       present=present, names=tuple(names), factor_blocks=tuple(train.factor_blocks),
+                       phase_counts_train=np.bincount(train.phase, minlength=len(names)).tolist())
+
+
+def score_cube_seed(problem: CubeProblem, params, *, seed: int, adapter_steps: int, adapter_batch_size: int,
+                    adapter_learning_rate: float, progress: bool = False,
+                    timing: dict[str, float] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Block scores of one trained energy model's encoder ("ACF") and of the phase-conditioned Nash
+    adapter fitted on its signals ("+ NMS-ACF"), on ``problem``'s scoring set.
+
+    Returns ``(acf_row, nms_row)`` (:func:`block_scores` entries); ``timing`` (if given) gains the
+    seconds spent in ``score``, ``signals`` and ``adapter``.
+    """
+    import jax
+
+    from actlib.methods.nms_acf import score_signals
+    from actlib.methods.phase_nash import PhaseNashConfig, phase_nash, stratify
+    from actlib.train import fit
+
+    timing = {} if timing is None else timing
+    n_factors, d_a = len(problem.blocks), problem.batch["action"].shape[-1]
+    score = dict(block=3, s_blocks=problem.blocks, baseline=problem.baseline, seed=seed,
+                 cube_columns=list(range(1, n_factors)))
+    start = time.perf_counter()
+    z = np.asarray(problem.method.encode(params, problem.scoring.obs))
+    acf_row = block_scores(z, problem.scoring.state, **score)
+    timing["score"] = timing.get("score", 0.0) + time.perf_counter() - start
+    start = time.perf_counter()
+    signals = score_signals(problem.method, params, problem.signal_batch)
+    jax.block_until_ready(signals.cross_hessian)
+    timing["signals"] = timing.get("signals", 0.0) + time.perf_counter() - start
+    start = time.perf_counter()
+    n_signal = len(problem.phase_index)
+    arrays, freq = stratify(signals, problem.phase_index, n_phases=len(problem.present), rows=n_signal, seed=seed)
+    adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(problem.present), tuple(float(f) for f in freq), block=3))
+    fitted = fit(adapter.loss, adapter.init, arrays, steps=adapter_steps, batch_size=min(adapter_batch_size, n_signal),
+                 seed=seed, learning_rate=adapter_learning_rate, progress=progress, desc=f"phase Nash seed {seed}")
+    timing["adapter"] = timing.get("adapter", 0.0) + time.perf_counter() - start
+    start = time.perf_counter()
+    nms_row = {"phases": [problem.names[p] for p in problem.present], "phase_frequencies": [float(f) for f in freq],
+               **block_scores(np.asarray(adapter.adapt(fitted.params, z)), problem.scoring.state, **score)}
+    timing["score"] += time.perf_counter() - start
+    return acf_row, nms_row
+
+
 def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
     import jax
 
-    from actlib.envs.cube import collect_cube, phase_names
-    from actlib.methods.nms_acf import NMSACFConfig, nms_acf, score_signals
-    from actlib.methods.phase_nash import PhaseNashConfig, phase_nash, stratify
-    from actlib.metrics import baseline_r2
     from actlib.train import fit
 
     start = time.perf_counter()
-    train = collect_cube(cell.env_name, cell.n_train, seed=cell.data_seed)
-    evaluation = collect_cube(cell.env_name, cell.n_eval, seed=cell.data_seed + 1)
+    problem = cube_problem(cell.env_name, n_train=cell.n_train, n_score=cell.n_eval, kappas=cell.kappas,
+                           n_signal=cell.n_signal, data_seed=cell.data_seed, score_seed=cell.data_seed + 1,
+                           model_config=dict(cell.model_config))
     timing = {"collect": time.perf_counter() - start}
-    batch, seg = cube_batch(train, cell.kappas)
-    names = phase_names(len(train.factor_blocks) - 1)
-    blocks = [list(b) for b in train.factor_blocks.values()]
-    n_factors, d_a = len(blocks), batch["action"].shape[-1]
-    config = NMSACFConfig(n_factors=n_factors, block=3, action_dim=d_a, max_steps=max(cell.kappas),
-                          n_phases=len(names), **dict(cell.model_config))
-    method = nms_acf(config, batch["obs"].shape[1])
-    result = fit(method.loss, method.init, batch, steps=cell.steps, batch_size=cell.batch_size, seeds=cell.seeds,
+    method = problem.method
+    result = fit(method.loss, method.init, problem.batch, steps=cell.steps, batch_size=cell.batch_size, seeds=cell.seeds,
                  learning_rate=cell.learning_rate, progress=progress, desc=f"NMS-ACF energies on {cell.env_name}")
     timing["train"] = result.wall_time_s
-    states = evaluation.state
-    baseline = baseline_r2(states, s_blocks=blocks, seed=cell.data_seed)
-    cube_columns = list(range(1, n_factors))
-    chosen = np.sort(np.random.default_rng(cell.data_seed).permutation(len(seg))[:cell.n_signal])
-    signal_batch = {k: v[chosen] for k, v in batch.items()}
-    present = np.unique(signal_batch["phase"])
-    phase_index = np.searchsorted(present, signal_batch["phase"]).astype(np.int32)  # phases seen, relabelled 0..P-1
     timing.update(signals=0.0, adapter=0.0, score=0.0)
     rows: dict[str, list[dict[str, Any]]] = {"acf": [], "nms_acf": []}
     for index, seed in enumerate(cell.seeds):
         params = jax.tree_util.tree_map(lambda x, i=index: x[i], result.params)
-        start = time.perf_counter()
-        z_eval = np.asarray(method.encode(params, evaluation.obs))
-        rows["acf"].append({"seed": int(seed), **block_scores(z_eval, states, block=3, s_blocks=blocks,
-                                                              baseline=baseline, seed=seed, cube_columns=cube_columns)})
-        timing["score"] += time.perf_counter() - start
-        start = time.perf_counter()
-        signals = score_signals(method, params, signal_batch)
-        jax.block_until_ready(signals.cross_hessian)
-        timing["signals"] += time.perf_counter() - start
-        start = time.perf_counter()
-        arrays, freq = stratify(signals, phase_index, n_phases=len(present), rows=cell.n_signal, seed=seed)
-        adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(present), tuple(float(f) for f in freq), block=3))
-        fitted = fit(adapter.loss, adapter.init, arrays, steps=cell.adapter_steps,
-                     batch_size=min(cell.adapter_batch_size, cell.n_signal), seed=seed,
-                     learning_rate=cell.adapter_learning_rate, progress=progress, desc=f"phase Nash seed {seed}")
-        timing["adapter"] += time.perf_counter() - start
-        start = time.perf_counter()
-        z_adapted = np.asarray(adapter.adapt(fitted.params, z_eval))
-        rows["nms_acf"].append({"seed": int(seed), "phases": [names[p] for p in present],
-                                "phase_frequencies": [float(f) for f in freq],
-                                "final_loss": float(np.mean(result.losses[index, -50:])),
-                                **block_scores(z_adapted, states, block=3, s_blocks=blocks, baseline=baseline,
-                                               seed=seed, cube_columns=cube_columns)})
-        timing["score"] += time.perf_counter() - start
+        acf_row, nms_row = score_cube_seed(problem, params, seed=seed, adapter_steps=cell.adapter_steps,
+                                           adapter_batch_size=cell.adapter_batch_size,
+                                           adapter_learning_rate=cell.adapter_learning_rate, progress=progress,
+                                           timing=timing)
+        rows["acf"].append({"seed": int(seed), **acf_row})
+        rows["nms_acf"].append({"seed": int(seed), **nms_row, "final_loss": float(np.mean(result.losses[index, -50:]))})
     timing["total"] = sum(timing.values())
     keys = (*_KEYS, "object_contamination")
     methods = {k: {"per_seed": v, "summary": summarise([r["corrected"] for r in v], keys=keys)} for k, v in rows.items()}
-    return {"domain": cell.env_name, "factor_blocks": list(train.factor_blocks), "phase_names": list(names),
-            "phase_counts_train": np.bincount(train.phase, minlength=len(names)).tolist(),
-            "baseline_r2": [float(b) for b in baseline], "methods": methods,
+    return {"domain": cell.env_name, "factor_blocks": list(problem.factor_blocks), "phase_names": list(problem.names),
+            "phase_counts_train": problem.phase_counts_train,
+            "baseline_r2": [float(b) for b in problem.baseline], "methods": methods,
             "summary": {f"{k}_{m}": methods[k]["summary"][m] for k in methods for m in keys},
             "timing_s": timing}
 
@@ -346,6 +409,17 @@ def make_taxi_cell(mode: str, seeds=None) -> TaxiPhaseCell:
     """Table 6.1's run at the budget of ``mode``: ACF on Taxi for 3k steps on 20k transitions, then the adapters."""
     pretrain = make_cell("taxi", "acf", mode=mode, seeds=seeds, steps=3_000, n_train=20_000)
     return TaxiPhaseCell(pretrain=pretrain, adapter_steps=by_mode(500, 1_000, current=mode))
+
+
+def make_tuned_taxi_cell() -> TaxiPhaseCell | None:
+    """Table 6.1 from Chapter 3's tuned Taxi ACF (its search's pick, trained with the five tuned
+    seeds at the search's budget, :func:`actlib.experiments.tuning.tuned_cell`), with the full
+    adapters; None while that search has not finished."""
+    from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
+    from actlib.experiments.tuning import tuned_cell
+
+    pretrain = tuned_cell("acf", "taxi", TUNED_SEEDS, mode=TUNED_MODE)
+    return None if pretrain is None else TaxiPhaseCell(pretrain=pretrain, adapter_steps=1_000)
 
 
 def make_cube_cell(env_name: str, mode: str, seeds=None) -> CubeCell:
@@ -365,33 +439,44 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
          methods: Sequence[str] | None = None) -> list[Run]:
     """Chapter 6's runs at the budget of ``mode`` (default: the current mode).
 
-    Every cell runs all the methods of its table (``methods`` is accepted for the reproduce CLI
-    and must name only ``"nms"`` or be None). Quick mode: Taxi ACF 3k steps and 1 seed (the same
-    pretraining budget as Chapter 3's quick Taxi cell), 500 adapter steps; cube-double only, 3k
-    collected steps, κ ∈ {1, 5}, 300 energy steps. Full mode (ours, smaller than the thesis's
-    five seeds of tuned runs, sized to about an hour on the book's shared 2-core CPU): Taxi 3k ACF
-    steps with two seeds (0, 1) and 1k adapter steps; cubes 15k transitions, κ ∈ {1, 5, 10}, 1.5k
-    energy steps, 500 adapter steps, two seeds.
+    ``methods``: ``"nms"`` selects the tables' cells (each runs all the methods of its table),
+    ``"curve"`` the cube energies' learning curves and κ ablation
+    (:mod:`actlib.experiments.nms_curves`, full mode only); None selects both. Quick mode: Taxi ACF
+    3k steps and 1 seed (the same pretraining budget as Chapter 3's quick Taxi cell), 500 adapter
+    steps; cube-double only, 3k collected steps, κ ∈ {1, 5}, 300 energy steps. Full mode (ours,
+    sized to about an hour on the book's shared 2-core CPU): Taxi 3k ACF steps with two seeds
+    (0, 1) and 1k adapter steps; cubes 15k transitions, κ ∈ {1, 5, 10}, 1.5k energy steps, 500
+    adapter steps, two seeds; Table 6.1 again from Chapter 3's tuned Taxi ACF with its five seeds
+    (``ch6_taxi_nms_tuned``, once that search has finished); one curve per cube domain and κ set.
     """
     from actlib.config import mode as current_mode
+    from actlib.experiments.nms_curves import curve_cells
 
     mode = check_mode(mode) if mode is not None else current_mode()
-    if methods is not None and set(methods) - {"nms"}:
-        raise KeyError(f"Chapter 6 cells run every method of their table; methods must be None or ['nms'], got {methods}")
+    chosen = set(methods) if methods is not None else set(PLAN_METHODS)
+    if chosen - set(PLAN_METHODS):
+        raise KeyError(f"Chapter 6's methods are {list(PLAN_METHODS)} (the tables' cells, the cube curves); "
+                       f"got {methods}")
     wanted = tuple(domains) if domains is not None else by_mode(("taxi", "cube-double"), DOMAINS, current=mode)
     unknown = set(wanted) - set(DOMAINS)
     if unknown:
         raise KeyError(f"unknown Chapter 6 domains {sorted(unknown)}; known: {DOMAINS}")
-    out = []
-    for domain in wanted:
+    out: list[Run] = []
+    for domain in wanted if "nms" in chosen else ():
         if domain == "taxi":
             out.append(make_taxi_cell(mode, seeds=by_mode((0,), (0, 1), current=mode)))
+            tuned = make_tuned_taxi_cell() if mode == "full" else None
+            out += [tuned] if tuned is not None else []
         else:
             out.append(make_cube_cell(domain, mode))
+    if "curve" in chosen and mode == "full":
+        out += curve_cells(wanted)
     return out
 
 
-PLAN = ChapterPlan("ch6", domains=DOMAINS, methods=("nms",), runs=runs)
+#: The names ``--methods`` selects Chapter 6's runs by (:func:`runs`).
+PLAN_METHODS = ("nms", "curve")
+PLAN = ChapterPlan("ch6", domains=DOMAINS, methods=PLAN_METHODS, runs=runs)
 
 
 # ---------------------------------------------------------------------------------------------
