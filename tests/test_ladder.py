@@ -1,5 +1,6 @@
 """Chapter 3's diagnosis ladder: the reference protocols, its statistics, its rungs, a tiny run."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -378,3 +379,21 @@ def test_unbounded_verdict_reads_linear_latents_against_tanh():
     assert "not yet run" in report.verdicts(records)["ch03_ladder_combo_doorkey"]
     rung = ladder.ladder()["ch3_ladder_b_doorkey_unbounded"]
     assert dict(rung.cell("acf").method_config)["encoder_bounded"] is False
+
+
+def test_a_tuned_rung_is_the_stored_tuned_cell_with_one_change_and_pairs_with_it():
+    from actlib.experiments import ladder_report as report
+    from actlib.experiments.tuning import tuned_cell
+    from actlib.results import load_result
+
+    rung = ladder.ladder()["ch3_ladder_f_taxi_zeta_as_written_tuned"]
+    cell, tuned = rung.cell("acf"), tuned_cell("acf", "taxi", rung.seeds)
+    assert dict(cell.method_config)["zeta"] == "as_written"
+    without = dataclasses.replace(cell, method_config=tuple(i for i in cell.method_config if i[0] != "zeta"))
+    assert without.as_config() == {k: v for k, v in tuned.as_config().items() if k != "tuned"}
+    stored = {row["seed"]: row["diag"] for row in load_result("ch3_taxi_acf_tuned")["values"]["per_seed"]}
+    records = {name: None for name in ladder.ladder()}
+    records["ch3_ladder_f_taxi_zeta_as_written_tuned"] = _record([stored[0] + 0.2, stored[1] + 0.2])
+    said = report.verdicts(records)["ch03_ladder_zeta_tuned_taxi"]
+    assert f"against {stored[0]:.3f}/{stored[1]:.3f} as tuned" in said
+    assert "the change moves its diag by +0.200" in said and "the tuned Markov (diag" in said

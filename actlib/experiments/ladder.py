@@ -251,6 +251,8 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
     rungs.append(Rung("b", "doorkey", "unbounded_all_negatives", methods=(("acf", both),), seeds=seeds))
     for domain in ("taxi", "doorkey"):  # Algorithm 1's line 8 as written
         rungs.append(Rung("f", domain, "zeta_as_written", methods=(("acf", (("zeta", "as_written"),)),), seeds=seeds))
+    rungs += [rung for rung in (tuned_rung("f", domain, "zeta_as_written_tuned", (("zeta", "as_written"),), seeds)
+                                for domain in ("taxi", "doorkey")) if rung is not None]
     rungs.append(Rung("d", "grid2d", "ours", seeds=seeds))
     for domain in ("doorkey", "taxi", "fourrooms"):
         rungs.append(Rung("h", domain, PROBE, methods=((PROBE, ()),), seeds=seeds))
@@ -274,6 +276,23 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
         for variant, (overrides, budget) in variants.items():
             rungs.append(Rung("g", domain, variant, methods=(("markov", overrides),), seeds=seeds, budget=budget))
     return {r.name: r for r in rungs}
+
+
+def tuned_rung(rung: str, domain: str, variant: str, overrides: tuple[tuple[str, Any], ...],
+               seeds: Sequence[int]) -> Rung | None:
+    """A rung that trains Chapter 3's tuned ACF on ``domain`` (its search's pick: learning rate,
+    batch and method settings, :func:`actlib.experiments.tuning.tuned_cell`) with one change,
+    ``overrides``, at the search's budget and data; None while the search has not finished. Its
+    seeds score on the same evaluation set as the stored tuned cell, so the two pair seed by seed."""
+    from actlib.experiments.tuning import tuned_cell
+
+    cell = tuned_cell("acf", domain, tuple(seeds))
+    if cell is None:
+        return None
+    budget = (("batch_size", cell.batch_size), ("learning_rate", cell.learning_rate), ("n_eval", cell.n_eval),
+              ("n_train", cell.n_train), ("steps", cell.steps))
+    return Rung(rung, domain, variant, methods=(("acf", (*cell.method_config, *overrides)),), seeds=tuple(seeds),
+                budget=budget)
 
 
 def collect_protocol(domain: str, protocol: str, n: int, *, seed: int) -> Transitions:

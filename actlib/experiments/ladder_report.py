@@ -33,7 +33,7 @@ from actlib.experiments.thesis_numbers import TABLE_3_2
 
 __all__ = ["stored_cells", "load_ladder", "diag_seeds", "compare", "effect", "ladder_rows", "statistics_rows",
            "markov_verdict", "cnn_verdict", "acf_variant_verdict", "protocol_verdict", "ceiling_verdict",
-           "verdicts"]
+           "tuned_diag_by_seed", "tuned_variant_verdict", "verdicts"]
 
 Records = Mapping[str, dict[str, Any] | None]
 
@@ -335,6 +335,39 @@ def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, 
             + _shift(effect(values, ref), "the change moves ACF's diag"))
 
 
+def tuned_diag_by_seed(domain: str, method: str) -> dict[int, float] | None:
+    """Seed -> diag of Chapter 3's stored tuned cell of (``domain``, ``method``), if current (None otherwise)."""
+    from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
+    from actlib.experiments.tuning import tuned_cell
+    from actlib.results import lookup
+
+    cell = tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
+    found = None if cell is None else lookup(cell, "full")
+    if found is None or found.status != "stored":
+        return None
+    return {int(row["seed"]): float(row["diag"]) for row in found.record["values"]["per_seed"]}
+
+
+def tuned_variant_verdict(records: Records, domain: str, rung: str, variant: str, change: str) -> str:
+    """A rung that changes one thing of Chapter 3's tuned ACF (:func:`ladder.tuned_rung`; ``change``
+    says what): its diag against the stored tuned ACF on the common seeds, and against the tuned Markov."""
+    name = _name(rung, domain, variant)
+    values = diag_by_seed(records, name)
+    if values is None:
+        return f"rung ({rung}) on {domain}, the tuned ACF {change}, is not yet run"
+    text = f"the tuned ACF on {domain} {change} reaches a diag of {_fmt(list(values.values()))}"
+    tuned, markov = tuned_diag_by_seed(domain, "acf"), tuned_diag_by_seed(domain, "markov")
+    if tuned is not None:
+        common = [tuned[s] for s in sorted(set(values) & set(tuned))]
+        text += f" against {_fmt(common)} as tuned; " + _shift(effect(values, tuned), "the change moves its diag")
+    if markov is not None:
+        verdict = compare(list(values.values()), list(markov.values()))
+        verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above",
+                "below": "is below"}[verdict]
+        text += f"; it {verb} the tuned Markov (diag {_fmt(list(markov.values()))})"
+    return text
+
+
 def protocol_verdict(records: Records, domain: str, protocol: str, change: str) -> str:
     """Rung (d) with ``protocol`` on ``domain`` (``change`` says what it changes, e.g. "with one
     fixed layout"): ACF against Markov on it, and how far it moves each method's diag against
@@ -454,6 +487,9 @@ def verdicts(records: Records) -> dict[str, str]:
         if _name("f", domain, "zeta_as_written") in _ladder.ladder():
             out[f"ch03_ladder_zeta_{domain}"] = acf_variant_verdict(
                 records, domain, "f", "zeta_as_written", "with ζ as Algorithm 1's line 8 writes it")
+        if _name("f", domain, "zeta_as_written_tuned") in _ladder.ladder():
+            out[f"ch03_ladder_zeta_tuned_{domain}"] = tuned_variant_verdict(
+                records, domain, "f", "zeta_as_written_tuned", "with ζ as Algorithm 1's line 8 writes it")
         if domain == "doorkey":
             out["ch03_ladder_combo_doorkey"] = acf_variant_verdict(
                 records, domain, "b", "unbounded_all_negatives",
