@@ -236,7 +236,7 @@ def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     said = report.verdicts(records)
     assert "with our data ACF beats Markov (diag 0.800/0.850" in said["ch03_ladder_a_fourrooms"]
     assert "under the" not in said["ch03_ladder_a_fourrooms"]  # no reference protocol to compare
-    assert said["ch03_ladder_d_fourrooms"].startswith("on fourrooms's pixels, with our data ACF ties with Markov")
+    assert said["ch03_ladder_d_fourrooms"].startswith("on FourRooms' pixels, with our data ACF ties with Markov")
     assert "removing perception does" in said["ch03_ladder_conclusion_fourrooms"]
     assert "ch03_ladder_b_fourrooms" not in said and "ch03_ladder_combo_fourrooms" not in said
     assert said["ch03_ladder_unbounded_fourrooms"].endswith("is not yet run")
@@ -244,7 +244,7 @@ def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     assert said["ch03_ladder_cnn_fourrooms"].endswith("(a CNN encoder for ACF and Markov) is not yet run")
     records["ch3_ladder_b_fourrooms_cnn"] = _record([0.70, 0.75], [0.20, 0.25])
     cnn = report.verdicts(records)["ch03_ladder_cnn_fourrooms"]
-    assert cnn.startswith("with a CNN encoder on fourrooms's pixels, ACF beats Markov")
+    assert cnn.startswith("with a CNN encoder on FourRooms' pixels, ACF beats Markov")
     assert "the CNN moves ACF's diag against the MLP encoder by +0.670" in cnn
     records["ch3_ladder_d_fourrooms_fixed_layout"] = _record([0.60, 0.70], [0.10, 0.12])
     said = report.verdicts(records)

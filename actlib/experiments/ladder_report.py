@@ -126,6 +126,16 @@ def effect(variant: Mapping[int, float], reference: Mapping[int, float]) -> tupl
     return float(np.mean(a) - np.mean(b)), compare(a, b) in ("beats", "loses"), len(common)
 
 
+#: How the prose names each domain (the thesis's spelling).
+DISPLAY_NAMES = {"grid2d": "Grid2D", "fourrooms": "FourRooms", "taxi": "Taxi", "doorkey": "DoorKey"}
+
+
+def _possessive(domain: str) -> str:
+    """``"Taxi's"``, ``"FourRooms'"``: the domain's display name in the possessive."""
+    name = DISPLAY_NAMES.get(domain, domain)
+    return name + ("'" if name.endswith("s") else "'s")
+
+
 def _name(rung: str, domain: str, variant: str) -> str:
     return f"ch3_ladder_{rung}_{domain}_{variant}"
 
@@ -317,7 +327,7 @@ def cnn_verdict(records: Records, domain: str) -> str:
         label = "ACF's" if method == "acf" else "Markov's"
         shifts.append(_shift(None if ref is None else effect(values, ref),
                              f"the CNN moves {label} diag against the MLP encoder"))
-    return f"with a CNN encoder on {domain}'s pixels, {versus}; " + "; ".join(shifts)
+    return f"with a CNN encoder on {_possessive(domain)} pixels, {versus}; " + "; ".join(shifts)
 
 
 def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, change: str) -> str:
@@ -399,7 +409,7 @@ def ceiling_verdict(records: Records, domain: str, variant: str = _ladder.PROBE,
                                                      ("Markov", diag_seeds(records, reference, "markov"))) if d]
     found = recovered(records, name, _ladder.PROBE) or []
     missed = [f for f in records[name]["values"]["data"]["factor_names"] if f not in found]
-    text = (f"trained with {domain}'s true factors as its targets, {encoder} reaches a diag of {_fmt(probe)} "
+    text = (f"trained with {_possessive(domain)} true factors as its targets, {encoder} reaches a diag of {_fmt(probe)} "
             f"on the same pixels, data and budget (" + "; ".join([*others, f"the thesis's ACF {thesis:.3f}"])
             + f"), recovering {', '.join(found) or 'no factor'}" + (f" but not {', '.join(missed)}" if missed else ""))
     if min(probe) >= thesis:
@@ -423,7 +433,7 @@ def verdicts(records: Records) -> dict[str, str]:
         if mixed["ours"] is None:
             out[f"ch03_ladder_a_{domain}"] = f"rung (a) on {domain} is not yet run"
         else:
-            text = f"on {domain}'s true factors through the mixing, with our data {mixed['ours']}"
+            text = f"on {_possessive(domain)} true factors through the mixing, with our data {mixed['ours']}"
             if mixed.get(ref) is not None:
                 text += f", and with the {ref} protocol's data {mixed[ref]}"
             if pixels is not None:
@@ -458,7 +468,7 @@ def verdicts(records: Records) -> dict[str, str]:
         # Rung (d): the data protocol, with perception.
         both = {p: _vs_markov(records, _name("d", domain, p)) for p in ("ours", ref) if p}
         if ref is None:
-            out[f"ch03_ladder_d_{domain}"] = (f"on {domain}'s pixels, with our data {both['ours']}" if both["ours"]
+            out[f"ch03_ladder_d_{domain}"] = (f"on {_possessive(domain)} pixels, with our data {both['ours']}" if both["ours"]
                                               else f"rung (d) on {domain} is not yet run")
         elif both["ours"] is None or both[ref] is None:
             out[f"ch03_ladder_d_{domain}"] = f"rung (d) on {domain} is not yet run in full"
@@ -466,7 +476,7 @@ def verdicts(records: Records) -> dict[str, str]:
             change = effect(diag_by_seed(records, _name("d", domain, ref)), pixels)
             share = f" ({change[0] / gap:.0%} of the gap to the thesis)" if change and gap > 0 else ""
             out[f"ch03_ladder_d_{domain}"] = (
-                f"on {domain}'s pixels, with our data {both['ours']}; with the {ref} protocol's data "
+                f"on {_possessive(domain)} pixels, with our data {both['ours']}; with the {ref} protocol's data "
                 f"{both[ref]}; " + _shift(change, "the protocol moves ACF's diag") + share)
 
         # Rung (b) where it trains both methods: the CNN encoder against the MLP of rung (d).
