@@ -144,8 +144,8 @@ def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Seque
               **overrides) -> CAMPCell:
     """The cell of ``domain`` at the budget of ``mode``.
 
-    Quick: 1 seed, 2 goals, 2 rounds. Full: 3 seeds x 4 goals, 5 rounds (the thesis: 5 seeds x 8
-    goals, and far longer training), sized to finish in well under an hour on a 2-core CPU.
+    Quick: 1 seed, 2 goals, 2 rounds. Full: the thesis's 5 seeds x 8 goals (Fig. 5.3a), 5 rounds,
+    4k CAMP steps (the thesis states no budgets), about an hour on one core.
     """
     current = check_mode(mode) if mode is not None else None
     budget = dict(
@@ -153,7 +153,7 @@ def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Seque
         n_data=by_mode(2_000, 8_000, current=current),
         n_heldout=by_mode(600, 2_000, current=current),
         camp_steps=by_mode(1_000, 4_000, current=current),
-        n_goals=by_mode(2, 4, current=current),
+        n_goals=by_mode(2, 8, current=current),
         rounds=by_mode(2, 5, current=current),
         imagination_decisions=by_mode(1_024, 2_048, current=current),
         ddqn_decisions=by_mode(192, 384, current=current),
@@ -181,8 +181,8 @@ PLAN = ChapterPlan("ch5", domains=(*DOMAINS, "antmaze"), methods=METHODS, runs=r
 
 
 def _seeds(mode: Mode | None) -> tuple[int, ...]:
-    """Seeds of every Chapter 5 cell: 1 in quick mode, 3 in full mode (``None``: the current mode)."""
-    return by_mode((0,), (0, 1, 2), current=mode)
+    """Seeds of every Chapter 5 cell: 1 in quick mode, 5 in full mode, as the thesis (``None``: the current mode)."""
+    return by_mode((0,), (0, 1, 2, 3, 4), current=mode)
 
 
 @dataclasses.dataclass(frozen=True)
