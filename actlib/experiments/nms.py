@@ -425,7 +425,7 @@ def make_tuned_taxi_cell() -> TaxiPhaseCell | None:
 def make_cube_cell(env_name: str, mode: str, seeds=None) -> CubeCell:
     """Table 6.2's run on ``env_name`` at the budget of ``mode`` (:func:`runs` documents the budgets)."""
     return CubeCell(env_name=env_name,
-                    seeds=tuple(seeds) if seeds is not None else by_mode((0,), (0, 1), current=mode),
+                    seeds=tuple(seeds) if seeds is not None else by_mode((0,), (0, 1, 2, 3, 4), current=mode),
                     n_train=by_mode(3_000, 15_000, current=mode), n_eval=by_mode(2_000, 3_000, current=mode),
                     kappas=by_mode((1, 5), (1, 5, 10), current=mode), steps=by_mode(300, 1_500, current=mode),
                     adapter_steps=by_mode(200, 500, current=mode), n_signal=by_mode(512, 2_048, current=mode))
@@ -446,7 +446,7 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
     steps; cube-double only, 3k collected steps, κ ∈ {1, 5}, 300 energy steps. Full mode (ours,
     sized to about an hour on the book's shared 2-core CPU): Taxi 3k ACF steps with two seeds
     (0, 1) and 1k adapter steps; cubes 15k transitions, κ ∈ {1, 5, 10}, 1.5k energy steps, 500
-    adapter steps, two seeds; Table 6.1 again from Chapter 3's tuned Taxi ACF with its five seeds
+    adapter steps, the thesis's five seeds; Table 6.1 again from Chapter 3's tuned Taxi ACF with its five seeds
     (``ch6_taxi_nms_tuned``, once that search has finished); one curve per cube domain and κ set.
     """
     from actlib.config import mode as current_mode
