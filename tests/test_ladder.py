@@ -242,6 +242,17 @@ def test_fourrooms_has_no_reference_protocol_and_its_verdicts_say_so():
     assert said["ch03_ladder_unbounded_fourrooms"].endswith("is not yet run")
     assert said["ch03_ladder_layout_fourrooms"].endswith("is not yet run")
     assert said["ch03_ladder_cnn_fourrooms"].endswith("(a CNN encoder for ACF and Markov) is not yet run")
+    assert "a CNN reads the factors" not in said["ch03_ladder_conclusion_fourrooms"]  # no CNN rungs stored
+    probe = _record([0.99, 0.98])
+    probe["values"]["methods"] = {"supervised": probe["values"]["methods"]["acf"]}
+    as_stored = {**records, "ch3_ladder_a_fourrooms_ours": _record([0.44, 0.43], [0.42, 0.65]),  # ACF ties there
+                 "ch3_ladder_h_fourrooms_supervised_cnn": probe,
+                 "ch3_ladder_b_fourrooms_cnn": _record([0.10, 0.12], [0.05, 0.06])}
+    conclusion = report.verdicts(as_stored)["ch03_ladder_conclusion_fourrooms"]
+    assert "perception carries part of the gap" in conclusion
+    assert conclusion.endswith("a CNN reads the factors off these pixels (diag 0.990/0.980, rung h), yet ACF trained "
+                               "with that CNN reaches 0.100/0.120 (rung b): with an encoder that can see the factors, "
+                               "what remains of the gap is in what the objective makes it learn")
     records["ch3_ladder_b_fourrooms_cnn"] = _record([0.70, 0.75], [0.20, 0.25])
     cnn = report.verdicts(records)["ch03_ladder_cnn_fourrooms"]
     assert cnn.startswith("with a CNN encoder on FourRooms' pixels, ACF beats Markov")

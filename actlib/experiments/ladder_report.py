@@ -260,7 +260,8 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
         verb = {"loses": "loses to", "ties": "ties with", "above": "is above", "below": "is below"}[versus]
         return text + (f"; removing perception closes at least half of it ({perception[0]:+.3f}, outside the seed "
                        f"spread), but without it ACF still {verb} Markov and stays below the thesis's diag: "
-                       "perception carries part of the gap and the objective, even on the true factors, the rest")
+                       "perception carries part of the gap and the objective, even on the true factors, the rest"
+                       + _cnn_clause(records, domain))
     if closes and versus == "beats":
         text += (f", but removing perception does ({perception[0]:+.3f}, outside the seed spread), and "
                  "without it ACF beats Markov")
@@ -279,6 +280,19 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
                        "without perception: the shortfall lies in what the objective learns at these untuned "
                        "settings, not in the encoder of pixels")
     return text + "; rung (a) does not single out perception or the objective either"
+
+
+def _cnn_clause(records: Records, domain: str) -> str:
+    """Where a CNN probe (rung h) reads ``domain``'s factors at the thesis's score in every seed and
+    ACF was trained with that CNN (rung b): the clause saying what is left of the perception part."""
+    probe = diag_seeds(records, _name("h", domain, f"{_ladder.PROBE}_cnn"), _ladder.PROBE)
+    acf = diag_seeds(records, _name("b", domain, "cnn"))
+    thesis = TABLE_3_2["acf"][domain]["diag"][0]
+    if probe is None or acf is None or min(probe) < thesis:
+        return ""
+    return (f"; a CNN reads the factors off these pixels (diag {_fmt(probe)}, rung h), yet ACF trained with that "
+            f"CNN reaches {_fmt(acf)} (rung b): with an encoder that can see the factors, what remains of the "
+            "gap is in what the objective makes it learn")
 
 
 def markov_verdict(records: Records, domain: str) -> str:

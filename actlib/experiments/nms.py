@@ -284,6 +284,8 @@ class CubeProblem(NamedTuple):
         blocks: factor column blocks; baseline: their baselines b_j (Eq. 4.32 on blocks).
         signal_batch: ``n_signal`` training segments for the adapter's signals; phase_index: their
             phases relabelled ``0..P-1`` over ``present``, the phases seen; names: every phase's name.
+        factor_blocks: the factor blocks' names (``effector``, ``cube0``, ...);
+        phase_counts_train: transitions of each phase in the training data.
     """
 
     batch: dict[str, np.ndarray]
