@@ -169,6 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="the factor players' disagreement point d_f (default: K)")
     parser.add_argument("--backup-dir", type=Path, default=None, help="write each record here before storing it")
     parser.add_argument("--list", action="store_true", help="list the cells and whether they are stored")
+    parser.add_argument("--force", action="store_true",
+                        help="rerun and replace stored cells (e.g. so that ablations and their reference share code)")
     parser.add_argument("--resave", type=Path, default=None, metavar="DIR",
                         help="store the backups in DIR instead of running")
     args = parser.parse_args(argv)
@@ -183,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        if value is not None]
             cell = diagnosis_cell(domain, generator, seeds=args.seeds, overrides=overrides, adapter=adapter)
             name = result_name(domain, generator, cell.domain_overrides, _adapter(cell))
-            if stored_diagnosis(cell) is not None:
+            if stored_diagnosis(cell) is not None and not args.force:
                 print(f"{name}: stored, skipped", flush=True)
                 continue
             if args.list:
