@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from actlib.experiments.nms import phase_toy_signals
-from actlib.results import load_result
 from actlib.methods.nash_acf import pull_back
 from actlib.methods.phase_nash import (
     PhaseNashConfig,
@@ -17,6 +16,7 @@ from actlib.methods.phase_nash import (
     phase_utilities,
     stratify,
 )
+from actlib.results import load_result
 from actlib.theory.hoyer import hoyer_measure
 
 
