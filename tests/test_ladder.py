@@ -408,3 +408,16 @@ def test_a_tuned_rung_is_the_stored_tuned_cell_with_one_change_and_pairs_with_it
     said = report.verdicts(records)["ch03_ladder_zeta_tuned_taxi"]
     assert f"against {stored[0]:.3f}/{stored[1]:.3f} as tuned" in said
     assert "the change moves its diag by +0.200" in said and "the tuned Markov (diag" in said
+
+
+def test_rung_e_has_a_verdict_per_variant_on_taxi():
+    from actlib.experiments import ladder_report as report
+
+    records = {name: None for name in ladder.ladder()}
+    said = report.verdicts(records)
+    assert said["ch03_ladder_e_noise0_taxi"] == "rung (e) on taxi with no latent noise (σ = 0 in line 3) is not yet run"
+    records["ch3_ladder_d_taxi_ours"] = _record([0.40, 0.37], [0.39, 0.44])
+    records["ch3_ladder_e_taxi_align5"] = _record([0.50, 0.47])
+    said = report.verdicts(records)["ch03_ladder_e_align5_taxi"]
+    assert said.startswith("with λ_align = 5, ACF on taxi reaches a diag of 0.500/0.470 against 0.400/0.370")
+    assert "moves ACF's diag by +0.100 (outside the seed spread)" in said

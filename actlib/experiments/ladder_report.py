@@ -65,6 +65,9 @@ def stored_cells() -> str:
     return "; ".join(said)
 
 
+#: Rung (e)'s variants (latent noise and λ weights) and what each changes, as the verdicts say it.
+RUNG_E_CHANGES = {"noise0": "with no latent noise (σ = 0 in line 3)", "noise02": "with latent noise σ = 0.2",
+                  "align5": "with λ_align = 5"}
 #: Aligned R² above which a factor counts as recovered: its latent explains most of its variance.
 RECOVERED_R2 = 0.5
 #: Seed sets a rung may be stored with, in order of preference (two seeds, else one).
@@ -508,6 +511,9 @@ def verdicts(records: Records) -> dict[str, str]:
         if _name("b", domain, "unbounded") in _ladder.ladder():
             out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
                 records, domain, "b", "unbounded", "with linear latents instead of tanh")
+        for variant, change in RUNG_E_CHANGES.items():
+            if _name("e", domain, variant) in _ladder.ladder():
+                out[f"ch03_ladder_e_{variant}_{domain}"] = acf_variant_verdict(records, domain, "e", variant, change)
         if _name("f", domain, "zeta_as_written") in _ladder.ladder():
             out[f"ch03_ladder_zeta_{domain}"] = acf_variant_verdict(
                 records, domain, "f", "zeta_as_written", "with ζ as Algorithm 1's line 8 writes it")
