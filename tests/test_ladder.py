@@ -408,6 +408,13 @@ def test_a_tuned_rung_is_the_stored_tuned_cell_with_one_change_and_pairs_with_it
     said = report.verdicts(records)["ch03_ladder_zeta_tuned_taxi"]
     assert f"against {stored[0]:.3f}/{stored[1]:.3f} as tuned" in said
     assert "the change moves its diag by +0.200" in said and "the tuned Markov (diag" in said
+    assert rung.tuned_reference == "ch3_taxi_acf_tuned"  # read against the tuned cell, not rung (d)
+    (row,) = [r for r in report.ladder_rows(records) if r.get("variant") == "zeta_as_written_tuned"
+              and r["domain"] == "taxi"]
+    assert row["reference"] == "ch3_taxi_acf_tuned" and row["effect"] == pytest.approx(0.2)
+    records["ch3_ladder_d_taxi_ours"] = _record([0.10, 0.10], [0.10, 0.10])  # a gap to conclude on
+    # the gap is the untuned cell's: a change to a tuned pick is not one of its changes
+    assert "(0 so far)" in report.verdicts(records)["ch03_ladder_conclusion_taxi"]
 
 
 def test_rung_e_has_a_verdict_per_variant_on_taxi():

@@ -156,6 +156,9 @@ class Rung:
         seeds: training seeds (the data are the same for every seed).
         budget: overrides of the quick cell's training fields (``n_train``, ``n_eval``, ``steps``,
             ``batch_size``, ``learning_rate``), e.g. for a smoke test or rung (g)'s reference model.
+        tuned_reference: for a rung on a tuned pick (:func:`tuned_rung`), the stored Chapter 3
+            tuned cell it pairs with seed by seed, instead of rung (d); it describes how the rung
+            is read, not what it trains, so it is not part of :meth:`as_config`.
     """
 
     rung: str
@@ -166,6 +169,7 @@ class Rung:
     methods: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (("acf", ()), ("markov", ()))
     seeds: tuple[int, ...] = (0, 1)
     budget: tuple[tuple[str, float], ...] = ()
+    tuned_reference: str = ""
 
     def __post_init__(self):
         if self.rung not in RUNG_TITLES:
@@ -292,7 +296,7 @@ def tuned_rung(rung: str, domain: str, variant: str, overrides: tuple[tuple[str,
     budget = (("batch_size", cell.batch_size), ("learning_rate", cell.learning_rate), ("n_eval", cell.n_eval),
               ("n_train", cell.n_train), ("steps", cell.steps))
     return Rung(rung, domain, variant, methods=(("acf", (*cell.method_config, *overrides)),), seeds=tuple(seeds),
-                budget=budget)
+                budget=budget, tuned_reference=cell.name)
 
 
 def collect_protocol(domain: str, protocol: str, n: int, *, seed: int) -> Transitions:

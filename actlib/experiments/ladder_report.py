@@ -152,6 +152,14 @@ def _reference(rung: _ladder.Rung) -> str | None:
     return _name("d", rung.domain, "ours")
 
 
+def _reference_diags(records: Records, rung: _ladder.Rung, method: str) -> dict[int, float] | None:
+    """Seed -> diag of ``method`` in what ``rung`` is measured against: its tuned cell for a rung on
+    a tuned pick, else the ladder rung :func:`_reference` names (None where not stored)."""
+    if rung.tuned_reference:
+        return tuned_diag_by_seed(rung.domain, method)
+    return diag_by_seed(records, _reference(rung), method)
+
+
 def ladder_rows(records: Records) -> list[dict[str, Any]]:
     """One row per defined rung variant and method: per-seed diag, mean, effect vs its reference."""
     rows = []
@@ -160,7 +168,7 @@ def ladder_rows(records: Records) -> list[dict[str, Any]]:
         if records.get(name) is None:
             rows.append({**base, "source": "not yet run"})
             continue
-        reference = _reference(rung)
+        reference = rung.tuned_reference or _reference(rung)
         for method, _ in rung.methods:
             values = diag_by_seed(records, name, method)
             row = {**base, "method": method,
@@ -168,7 +176,7 @@ def ladder_rows(records: Records) -> list[dict[str, Any]]:
                    "mean diag": float(np.mean(list(values.values()))),
                    "train s": records[name]["values"]["methods"][method]["train_s"],
                    "source": f"stored ladder run ({_count(len(values), 'seed')}, quick budget)"}
-            ref = diag_by_seed(records, reference, method)
+            ref = _reference_diags(records, rung, method)
             change = None if ref is None else effect(values, ref)
             if change is not None:
                 row["reference"] = reference.removeprefix("ch3_ladder_")
@@ -217,13 +225,16 @@ def _fmt(values: list[float]) -> str:
     return "/".join(f"{v:.3f}" for v in values)
 
 
+#: How a sentence says each outcome of :func:`compare` ("ACF beats Markov", "ties with", ...).
+_VERBS = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above", "below": "is below"}
+
+
 def _vs_markov(records: Records, name: str) -> str | None:
     acf, markov = diag_seeds(records, name, "acf"), diag_seeds(records, name, "markov")
     if acf is None or markov is None:
         return None
     verdict = compare(acf, markov)
-    verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above",
-            "below": "is below"}[verdict]
+    verb = _VERBS[verdict]
     spread = "; one seed, no spread" if verdict in ("above", "below") else ""
     return f"ACF {verb} Markov (diag {_fmt(acf)} against {_fmt(markov)}{spread})"
 
@@ -260,7 +271,7 @@ def _conclusion(records: Records, domain: str, gap: float, changes: Mapping[str,
     versus = compare(acf, markov)
     closes = bool(perception and perception[1] and gap > 0 and perception[0] >= gap / 2)
     if closes and versus != "beats" and np.mean(acf) < TABLE_3_2["acf"][domain]["diag"][0]:
-        verb = {"loses": "loses to", "ties": "ties with", "above": "is above", "below": "is below"}[versus]
+        verb = _VERBS[versus]
         return text + (f"; removing perception closes at least half of it ({perception[0]:+.3f}, outside the seed "
                        f"spread), but without it ACF still {verb} Markov and stays below the thesis's diag: "
                        "perception carries part of the gap and the objective, even on the true factors, the rest"
@@ -388,9 +399,7 @@ def tuned_variant_verdict(records: Records, domain: str, rung: str, variant: str
         common = [tuned[s] for s in sorted(set(values) & set(tuned))]
         text += f" against {_fmt(common)} as tuned; " + _shift(effect(values, tuned), "the change moves its diag")
     if markov is not None:
-        verdict = compare(list(values.values()), list(markov.values()))
-        verb = {"beats": "beats", "loses": "loses to", "ties": "ties with", "above": "is above",
-                "below": "is below"}[verdict]
+        verb = _VERBS[compare(list(values.values()), list(markov.values()))]
         text += f"; it {verb} the tuned Markov (diag {_fmt(list(markov.values()))})"
     return text
 
@@ -439,6 +448,7 @@ def ceiling_verdict(records: Records, domain: str, variant: str = _ladder.PROBE,
 def verdicts(records: Records) -> dict[str, str]:
     """Sentences for the chapter, keyed by glue name; each says "not yet run" where data lack."""
     out: dict[str, str] = {f"ch03_ladder_g_{domain}": markov_verdict(records, domain) for domain in ("grid2d", "taxi")}
+    defined = _ladder.ladder()
     for domain in ("taxi", "doorkey", "fourrooms"):
         ref = _ladder.REFERENCE_PROTOCOL.get(domain)  # FourRooms has our protocol only
         thesis = TABLE_3_2["acf"][domain]["diag"][0]
@@ -497,27 +507,27 @@ def verdicts(records: Records) -> dict[str, str]:
                 f"{both[ref]}; " + _shift(change, "the protocol moves ACF's diag") + share)
 
         # Rung (b) where it trains both methods: the CNN encoder against the MLP of rung (d).
-        cnn = _ladder.ladder().get(_name("b", domain, "cnn"))
+        cnn = defined.get(_name("b", domain, "cnn"))
         if cnn is not None and len(cnn.methods) > 1:
             out[f"ch03_ladder_cnn_{domain}"] = cnn_verdict(records, domain)
 
         out[f"ch03_ladder_h_{domain}"] = ceiling_verdict(records, domain)
-        if _name("d", domain, "fixed_layout") in _ladder.ladder():
+        if _name("d", domain, "fixed_layout") in defined:
             out[f"ch03_ladder_layout_{domain}"] = protocol_verdict(records, domain, "fixed_layout",
                                                                    "with one fixed layout for every episode")
-        if _name("h", domain, f"{_ladder.PROBE}_cnn") in _ladder.ladder():
+        if _name("h", domain, f"{_ladder.PROBE}_cnn") in defined:
             out[f"ch03_ladder_h_cnn_{domain}"] = ceiling_verdict(records, domain, f"{_ladder.PROBE}_cnn",
                                                                  "a CNN encoder in place of ACF's MLP")
-        if _name("b", domain, "unbounded") in _ladder.ladder():
+        if _name("b", domain, "unbounded") in defined:
             out[f"ch03_ladder_unbounded_{domain}"] = acf_variant_verdict(
                 records, domain, "b", "unbounded", "with linear latents instead of tanh")
         for variant, change in RUNG_E_CHANGES.items():
-            if _name("e", domain, variant) in _ladder.ladder():
+            if _name("e", domain, variant) in defined:
                 out[f"ch03_ladder_e_{variant}_{domain}"] = acf_variant_verdict(records, domain, "e", variant, change)
-        if _name("f", domain, "zeta_as_written") in _ladder.ladder():
+        if _name("f", domain, "zeta_as_written") in defined:
             out[f"ch03_ladder_zeta_{domain}"] = acf_variant_verdict(
                 records, domain, "f", "zeta_as_written", "with ζ as Algorithm 1's line 8 writes it")
-        if _name("f", domain, "zeta_as_written_tuned") in _ladder.ladder():
+        if _name("f", domain, "zeta_as_written_tuned") in defined:
             out[f"ch03_ladder_zeta_tuned_{domain}"] = tuned_variant_verdict(
                 records, domain, "f", "zeta_as_written_tuned", "with ζ as Algorithm 1's line 8 writes it")
         if domain == "doorkey":
@@ -534,7 +544,9 @@ def verdicts(records: Records) -> dict[str, str]:
         for name, rung in _ladder.ladder().items():
             reference = _reference(rung)
             values = diag_by_seed(records, name)
-            if rung.domain != domain or rung.inputs != "pixels" or reference is None or values is None:
+            # a rung on a tuned pick measures a change against that pick, not against the gap's rung (d)
+            if (rung.domain != domain or rung.inputs != "pixels" or reference is None or values is None
+                    or rung.tuned_reference):
                 continue
             ref_values = diag_by_seed(records, reference)
             change = None if ref_values is None else effect(values, ref_values)

@@ -42,7 +42,7 @@ from actlib.experiments.tuning import (
 )
 
 __all__ = ["CURVE_STEPS", "PLATEAU_TOLERANCE", "CURVE_DOMAINS", "result_name", "curve_cell", "run_curve",
-           "plateau_step", "stored_curve", "plateau_cell", "main"]
+           "plateau", "plateau_step", "stored_curve", "plateau_cell", "main"]
 
 #: Checkpoints of a curve (training steps), doubling from an eighth of the search's budget to 4x it.
 CURVE_STEPS = (375, 750, 1_500, 3_000, 6_000, 12_000)
@@ -103,13 +103,20 @@ def run_curve(domain: str, method: str, steps: Sequence[int] = CURVE_STEPS, *, d
     return out
 
 
-def plateau_step(values: Mapping[str, Any], tolerance: float = PLATEAU_TOLERANCE) -> int | None:
-    """The first checkpoint whose validation diag is within ``tolerance`` of the curve's best."""
-    diags = [row["diag"] for row in values.get("validation", [])]
+def plateau(steps: Sequence[int], diags: Sequence[float], tolerance: float = PLATEAU_TOLERANCE) -> int | None:
+    """The first of ``steps`` whose validation d̄ is within ``tolerance`` of the best (None if empty)."""
+    if len(steps) != len(diags):
+        raise ValueError(f"steps and diags differ in length: {len(steps)} and {len(diags)}")
     if not diags:
         return None
     best = max(diags)
-    return int(next(s for s, d in zip(values["steps"], diags, strict=True) if d >= best - tolerance))
+    return int(next(s for s, d in zip(steps, diags, strict=True) if d >= best - tolerance))
+
+
+def plateau_step(values: Mapping[str, Any], tolerance: float = PLATEAU_TOLERANCE) -> int | None:
+    """The first checkpoint of a stored curve whose validation diag is within ``tolerance`` of its best."""
+    diags = [row["diag"] for row in values.get("validation", [])]
+    return plateau(values["steps"], diags, tolerance) if diags else None
 
 
 def stored_curve(domain: str, method: str, steps: Sequence[int] = CURVE_STEPS) -> dict[str, Any] | None:

@@ -36,7 +36,7 @@ from actlib.experiments.factorization import FactorizationCell, make_cell, summa
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "runs",
-           "PLAN", "CubeProblem", "cube_problem", "score_cube_seed", "make_taxi_cell", "make_tuned_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
+           "PLAN", "CubeProblem", "cube_problem", "encoder_signals", "adapter_scores", "score_cube_seed", "make_taxi_cell", "make_tuned_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
 
 # Thesis Table 6.1: Taxi (K = 6), corrected nonlinear R² per checkpoint seed (106, 107, 108, 110)
 # and the mean ± std the thesis prints.
@@ -328,6 +328,55 @@ def cube_problem(env_name: str, *, n_train: int, n_score: int, kappas: Sequence[
                        phase_counts_train=np.bincount(train.phase, minlength=len(names)).tolist())
 
 
+def encoder_signals(problem: CubeProblem, params, *, seed: int, timing: dict[str, float] | None = None):
+    """One trained energy model's encoder on ``problem``: its latents of the scoring set, their block
+    scores (the "ACF" column) and the action-Jacobian / cross-Hessian signals of the adapter's
+    segments. Returns ``(z, acf_row, signals)``; ``timing`` (if given) gains ``score`` and ``signals`` seconds."""
+    import jax
+
+    from actlib.methods.nms_acf import score_signals
+
+    timing = {} if timing is None else timing
+    start = time.perf_counter()
+    z = np.asarray(problem.method.encode(params, problem.scoring.obs))
+    acf_row = block_scores(z, problem.scoring.state, **_block_score_args(problem, seed))
+    timing["score"] = timing.get("score", 0.0) + time.perf_counter() - start
+    start = time.perf_counter()
+    signals = score_signals(problem.method, params, problem.signal_batch)
+    jax.block_until_ready(signals.cross_hessian)
+    timing["signals"] = timing.get("signals", 0.0) + time.perf_counter() - start
+    return z, acf_row, signals
+
+
+def adapter_scores(problem: CubeProblem, z, signals, *, seed: int, adapter_steps: int, adapter_batch_size: int,
+                   adapter_learning_rate: float, progress: bool = False,
+                   timing: dict[str, float] | None = None) -> dict[str, Any]:
+    """The phase-conditioned Nash adapter fitted on ``signals`` (:func:`encoder_signals`), applied to
+    the latents ``z`` and block-scored (the "+ NMS-ACF" column); ``timing`` gains ``adapter`` and ``score``."""
+    from actlib.methods.phase_nash import PhaseNashConfig, phase_nash, stratify
+    from actlib.train import fit
+
+    timing = {} if timing is None else timing
+    start = time.perf_counter()
+    n_factors, d_a, n_signal = len(problem.blocks), problem.batch["action"].shape[-1], len(problem.phase_index)
+    arrays, freq = stratify(signals, problem.phase_index, n_phases=len(problem.present), rows=n_signal, seed=seed)
+    adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(problem.present), tuple(float(f) for f in freq), block=3))
+    fitted = fit(adapter.loss, adapter.init, arrays, steps=adapter_steps, batch_size=min(adapter_batch_size, n_signal),
+                 seed=seed, learning_rate=adapter_learning_rate, progress=progress, desc=f"phase Nash seed {seed}")
+    timing["adapter"] = timing.get("adapter", 0.0) + time.perf_counter() - start
+    start = time.perf_counter()
+    row = {"phases": [problem.names[p] for p in problem.present], "phase_frequencies": [float(f) for f in freq],
+           **block_scores(np.asarray(adapter.adapt(fitted.params, z)), problem.scoring.state,
+                          **_block_score_args(problem, seed))}
+    timing["score"] = timing.get("score", 0.0) + time.perf_counter() - start
+    return row
+
+
+def _block_score_args(problem: CubeProblem, seed: int) -> dict[str, Any]:
+    return dict(block=3, s_blocks=problem.blocks, baseline=problem.baseline, seed=seed,
+                cube_columns=list(range(1, len(problem.blocks))))
+
+
 def score_cube_seed(problem: CubeProblem, params, *, seed: int, adapter_steps: int, adapter_batch_size: int,
                     adapter_learning_rate: float, progress: bool = False,
                     timing: dict[str, float] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -337,36 +386,10 @@ def score_cube_seed(problem: CubeProblem, params, *, seed: int, adapter_steps: i
     Returns ``(acf_row, nms_row)`` (:func:`block_scores` entries); ``timing`` (if given) gains the
     seconds spent in ``score``, ``signals`` and ``adapter``.
     """
-    import jax
-
-    from actlib.methods.nms_acf import score_signals
-    from actlib.methods.phase_nash import PhaseNashConfig, phase_nash, stratify
-    from actlib.train import fit
-
-    timing = {} if timing is None else timing
-    n_factors, d_a = len(problem.blocks), problem.batch["action"].shape[-1]
-    score = dict(block=3, s_blocks=problem.blocks, baseline=problem.baseline, seed=seed,
-                 cube_columns=list(range(1, n_factors)))
-    start = time.perf_counter()
-    z = np.asarray(problem.method.encode(params, problem.scoring.obs))
-    acf_row = block_scores(z, problem.scoring.state, **score)
-    timing["score"] = timing.get("score", 0.0) + time.perf_counter() - start
-    start = time.perf_counter()
-    signals = score_signals(problem.method, params, problem.signal_batch)
-    jax.block_until_ready(signals.cross_hessian)
-    timing["signals"] = timing.get("signals", 0.0) + time.perf_counter() - start
-    start = time.perf_counter()
-    n_signal = len(problem.phase_index)
-    arrays, freq = stratify(signals, problem.phase_index, n_phases=len(problem.present), rows=n_signal, seed=seed)
-    adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(problem.present), tuple(float(f) for f in freq), block=3))
-    fitted = fit(adapter.loss, adapter.init, arrays, steps=adapter_steps, batch_size=min(adapter_batch_size, n_signal),
-                 seed=seed, learning_rate=adapter_learning_rate, progress=progress, desc=f"phase Nash seed {seed}")
-    timing["adapter"] = timing.get("adapter", 0.0) + time.perf_counter() - start
-    start = time.perf_counter()
-    nms_row = {"phases": [problem.names[p] for p in problem.present], "phase_frequencies": [float(f) for f in freq],
-               **block_scores(np.asarray(adapter.adapt(fitted.params, z)), problem.scoring.state, **score)}
-    timing["score"] += time.perf_counter() - start
-    return acf_row, nms_row
+    z, acf_row, signals = encoder_signals(problem, params, seed=seed, timing=timing)
+    return acf_row, adapter_scores(problem, z, signals, seed=seed, adapter_steps=adapter_steps,
+                                   adapter_batch_size=adapter_batch_size,
+                                   adapter_learning_rate=adapter_learning_rate, progress=progress, timing=timing)
 
 
 def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:

@@ -29,6 +29,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from actlib.experiments.learning_curves import PLATEAU_TOLERANCE, plateau
 from actlib.experiments.protocol import Run
 
 __all__ = ["CURVE_STEPS", "ADAPTER_STEPS", "KAPPA_SETS", "PLATEAU_TOLERANCE", "CubeCurveCell", "curve_cells",
@@ -40,8 +41,6 @@ CURVE_STEPS = (250, 500, 1_000, 2_000, 4_000)
 ADAPTER_STEPS = (125, 250, 500, 1_000, 2_000)
 #: The κ sets of the ablation: one-step only, and the multi-time sets (the last is Table 6.2's).
 KAPPA_SETS = ((1,), (1, 5), (1, 5, 10))
-#: A checkpoint within this much of the curve's best validation d̄ counts as the plateau (as Chapter 3's).
-PLATEAU_TOLERANCE = 0.02
 _SCORES = ("diag", "off_mean", "off_max", "object_contamination")
 
 
@@ -110,7 +109,12 @@ def _scores(row: dict[str, Any]) -> dict[str, float]:
 
 
 def _run_curve(cell: CubeCurveCell, progress: bool) -> dict[str, Any]:
-    from actlib.experiments.nms import cube_problem, score_cube_seed
+    from actlib.experiments.nms import (
+        adapter_scores,
+        cube_problem,
+        encoder_signals,
+        score_cube_seed,
+    )
     from actlib.experiments.tuning import SegmentTrainer
 
     began = start = time.perf_counter()
@@ -141,8 +145,9 @@ def _run_curve(cell: CubeCurveCell, progress: bool) -> dict[str, Any]:
                   f" o_max {out['validation']['nms_acf'][-1]['off_max']:.3f}", flush=True)
     out["r2_last"] = {"acf": acf_row["r2"], "nms_acf": nms_row["r2"]}
     out["adapter_steps"], out["adapter_validation"] = [], []
+    z, _, signals = encoder_signals(problem, trainer.params(), seed=cell.seed)  # the same for every budget
     for steps in cell.adapter_checkpoints:
-        _, row = score_cube_seed(problem, trainer.params(), seed=cell.seed, adapter_steps=steps, **adapter)
+        row = adapter_scores(problem, z, signals, seed=cell.seed, adapter_steps=steps, **adapter)
         out["adapter_steps"].append(steps)
         out["adapter_validation"].append(_scores(row))
     out["plateau"] = {"energy_steps": plateau(out["steps"], [r["diag"] for r in out["validation"]["nms_acf"]]),
@@ -150,16 +155,6 @@ def _run_curve(cell: CubeCurveCell, progress: bool) -> dict[str, Any]:
     out["factor_blocks"] = list(problem.factor_blocks)
     out["timing_s"] = {"collect": collect_s, "train": train_s, "total": time.perf_counter() - began}
     return out
-
-
-def plateau(steps: Sequence[int], diags: Sequence[float], tolerance: float = PLATEAU_TOLERANCE) -> int | None:
-    """The first of ``steps`` whose validation d̄ is within ``tolerance`` of the best (None if empty)."""
-    if len(steps) != len(diags):
-        raise ValueError(f"steps and diags differ in length: {len(steps)} and {len(diags)}")
-    if not diags:
-        return None
-    best = max(diags)
-    return int(next(s for s, d in zip(steps, diags, strict=True) if d >= best - tolerance))
 
 
 def curve_cells(domains: Sequence[str]) -> list[CubeCurveCell]:
