@@ -211,10 +211,12 @@ class _CompiledStep(NamedTuple):
                 single.append(time.perf_counter() - start)
             iters = int(np.clip(round(run_s / min(single)), 3, 50))
 
+        keys = [self.key_of(i) for i in range(iters)]  # made before timing: a key costs ~0.1 ms to dispatch
+
         def run():
             p, s_ = self.params, self.state
-            for i in range(iters):
-                p, s_ = self.executable(p, s_, self.key_of(i))
+            for key in keys:
+                p, s_ = self.executable(p, s_, key)
             return jax.block_until_ready(p)
 
         _, median = _median_time(run, repeats)

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 class StackedMLP(nn.Module):
@@ -36,19 +37,22 @@ class StackedMLP(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        h = x
+        lead = x.shape[:-1] if self.shared else x.shape[:-2]
+        rows = int(np.prod(lead, dtype=np.int64))
+        # Computed network-major, [K, rows, width]: each layer is then one batched matmul with the
+        # network as its leading batch axis (the [..., K, width] layout made XLA transpose at
+        # every layer, ~2x slower on CPU); one transpose back at the end.
+        h = x.reshape(rows, x.shape[-1]) if self.shared else x.reshape(rows, self.n_nets, x.shape[-1])
         for depth, width in enumerate(self.features):
             d_in = h.shape[-1]
             kernel = self.param(f"kernel_{depth}", nn.initializers.lecun_normal(batch_axis=(0,)),
                                 (self.n_nets, d_in, width))
             bias = self.param(f"bias_{depth}", nn.initializers.zeros, (self.n_nets, width))
-            if depth == 0 and self.shared:
-                h = jnp.einsum("...i,kio->...ko", h, kernel) + bias
-            else:
-                h = jnp.einsum("...ki,kio->...ko", h, kernel) + bias
+            spec = ("ri,kio->kro" if self.shared else "rki,kio->kro") if depth == 0 else "kri,kio->kro"
+            h = jnp.einsum(spec, h, kernel) + bias[:, None]
             if depth < len(self.features) - 1:
                 h = nn.relu(h)
-        return h
+        return jnp.moveaxis(h, 0, 1).reshape(*lead, self.n_nets, h.shape[-1])
 
 
 class FactorEnergies(nn.Module):
