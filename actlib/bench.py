@@ -19,6 +19,8 @@ output is one table (benchmark | figure | unit or note), every ratio computed in
   - ``acf``: ACF on the pixels of Grid2D, Taxi and DoorKey (Chapter 3's cells: batch 128, 32
     InfoNCE candidates), and the FLOP/s the step achieves (XLA's own FLOP count of the compiled
     step) against the ``jnp.dot`` ceiling of ``fit``.
+  - ``acf_parts``: where the time of the full cells' ACF step goes: the whole step against its
+    encoder's forward and backward pass, each compiled on its own (:func:`bench_acf_parts`).
   - ``camp``: CAMP on Chapter 5's Pinball option data (32×32 noisy pixels, the MLP encoder of
     :class:`actlib.experiments.camp.CAMPCell`, batch 128).
   - ``nms``: NMS-ACF energies on Chapter 6's cube-double segments (Table 6.2's cell: batch 128;
@@ -50,6 +52,11 @@ output is one table (benchmark | figure | unit or note), every ratio computed in
   per worker, the CPU seconds of the whole process (every thread, ``getrusage``) per wall second
   of the timed training, its core and its thread count. A worker confined to one core reads at
   most 1.0 (less on a busy machine); one that spreads over several cores reads above it.
+* ``peers``: our DMS and Markov steps against the same networks and losses in eager PyTorch on one
+  thread (:mod:`actlib.bench_peers`; the frameworks of the DMS authors' and MSA's public code), at
+  our full-mode sizes and at the DMS authors' defaults. Needs the optional ``peers`` extra
+  (PyTorch) and prints "skipped" without it; run it pinned to one core (``taskset -c 0``) so
+  that both sides get the same one.
 """
 
 from __future__ import annotations
@@ -72,7 +79,7 @@ import numpy as np
 from actlib.train import fit
 
 #: Names ``--only`` accepts, in the order the table prints them.
-BENCHMARKS = ("fit", "r2", "acf", "camp", "nms", "seeds", "loop", "nash", "metrics", "workers")
+BENCHMARKS = ("fit", "r2", "acf", "acf_parts", "camp", "nms", "seeds", "loop", "nash", "metrics", "workers", "peers")
 #: Cell budgets every throughput benchmark covers (:mod:`actlib.config`).
 MODES = ("quick", "full")
 #: Chapter 3 domains of the ``acf`` benchmark.
@@ -181,6 +188,14 @@ def _training_step(loss_fn, data, batch_size: int):
     return step, optimizer
 
 
+def _flops(executable) -> float:
+    """XLA's FLOP count of one call of a compiled ``executable``."""
+    analysis = executable.cost_analysis()
+    if isinstance(analysis, list | tuple):  # older JAX: one dict per device
+        analysis = analysis[0]
+    return float(analysis["flops"])
+
+
 class _CompiledStep(NamedTuple):
     """A compiled training step with the parameters and optimiser state it starts from."""
 
@@ -191,10 +206,7 @@ class _CompiledStep(NamedTuple):
 
     def flops(self) -> float:
         """XLA's FLOP count of one step."""
-        analysis = self.executable.cost_analysis()
-        if isinstance(analysis, list | tuple):  # older JAX: one dict per device
-            analysis = analysis[0]
-        return float(analysis["flops"])
+        return _flops(self.executable)
 
     def seconds(self, repeats: int, iters: int | None = None, run_s: float = 0.5) -> float:
         """Median over ``repeats`` runs (after a warm-up run) of ``iters`` steps, per step.
@@ -380,6 +392,85 @@ def bench_nms(repeats: int, env_name: str = "cube-double", *, modes: Sequence[st
     """NMS-ACF's training throughput on ``env_name`` segments per mode (``n`` collected steps)."""
     return _throughput(lambda mode: _nms_case(env_name, mode, n, batch, overrides), repeats, modes=modes, iters=iters,
                        compiler_options=compiler_options)
+
+
+
+def bench_acf_parts(repeats: int, domains: Sequence[str] = ACF_DOMAINS, *, n: int = 4_096,
+                    batch: int | None = None, overrides: dict[str, Any] | None = None, iters: int | None = None,
+                    compiler_options: dict[str, Any] | None = None) -> dict[str, dict[str, float]]:
+    """Where an ACF training step's time goes, per domain (Chapter 3's full cell).
+
+    Times the whole step (:func:`_compile_step`) and, compiled on its own, the encoder's share
+    of it: the gradient of ``f_phi`` on both observations of the batch (``[B, *obs] -> [B, K]``
+    twice, forward and backward; the cotangents are ones, which costs the same as the loss's).
+    The rest of the step is the energies, the policy head, the four losses and the AdamW update.
+    Returns per domain ``step_s``, ``step_gflops``, ``encoder_s``, ``encoder_gflops`` (XLA's
+    FLOP counts) and ``encoder_share`` (``encoder_s / step_s``)."""
+    return {domain: _acf_parts(_acf_case(domain, "full", n, batch, overrides), repeats, iters, compiler_options)
+            for domain in domains}
+
+
+def _acf_parts(case: _StepCase, repeats: int, iters: int | None, compiler_options) -> dict[str, float]:
+    """:func:`bench_acf_parts` on one cell's step."""
+    step = _compile_step(case.method.loss, case.method.init, case.data, case.batch_size,
+                         compiler_options=compiler_options)
+    step_s = step.seconds(repeats, iters)
+    obs, next_obs = (jnp.asarray(case.data[k][:case.batch_size]) for k in ("obs", "next_obs"))
+    encode = case.method.encode
+    grad = jax.grad(lambda p, o, o2: encode(p, o).sum() + encode(p, o2).sum())
+    encoder = jax.jit(grad).lower(step.params, obs, next_obs).compile(compiler_options)
+    calls = iters or 10
+    _, encoder_s = _median_time(lambda: [encoder(step.params, obs, next_obs) for _ in range(calls)][-1], repeats)
+    encoder_s /= calls
+    return {"step_s": step_s, "step_gflops": step.flops() / step_s / 1e9, "encoder_s": encoder_s,
+            "encoder_gflops": _flops(encoder) / encoder_s / 1e9, "encoder_share": encoder_s / step_s}
+
+
+
+def _peer_case(case, n: int = 2_048) -> _StepCase:
+    """Our method at a :class:`actlib.bench_peers.PeerCase`'s sizes, on random data of its shapes
+    (a step's cost depends on the shapes only): float features or uint8 pixels."""
+    from actlib.methods.acf import observation_mean
+    from actlib.methods.dms import DMSConfig, dms
+    from actlib.methods.markov import MarkovConfig, markov
+
+    rng = np.random.default_rng(0)
+    rows = max(n, case.batch_size)
+    pixels = len(case.obs_shape) == 3
+    draw = ((lambda: rng.integers(0, 256, (rows, *case.obs_shape), dtype=np.uint8)) if pixels
+            else (lambda: rng.standard_normal((rows, *case.obs_shape)).astype(np.float32)))
+    data = {"obs": draw(), "action": rng.integers(0, case.n_actions, rows).astype(np.int32), "next_obs": draw()}
+    if case.method == "dms":
+        config = DMSConfig(case.n_factors, case.n_actions, **case.config)
+        built = dms(config, case.obs_shape)
+    else:
+        config = MarkovConfig(case.n_factors, case.n_actions, **case.config)
+        built = markov(config, case.obs_shape, input_mean=observation_mean(data["obs"]))
+    return _StepCase(built, config, data, case.batch_size)
+
+
+def bench_peers(repeats: int, cases: Sequence[Any] | None = None, *, iters: int | None = None,
+                compiler_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Our DMS and Markov training steps against the same networks and losses in eager PyTorch on
+    one thread (:mod:`actlib.bench_peers`), at the sizes of ``cases`` (default
+    :data:`actlib.bench_peers.PEER_CASES`). Per case label: ``actlib_steps_per_s``,
+    ``peer_steps_per_s``, ``ratio`` (ours / theirs) and both parameter counts. Without PyTorch:
+    ``{"skipped": reason}``."""
+    try:
+        from actlib import bench_peers as peers
+    except ImportError as error:
+        return {"skipped": str(error)}
+    out: dict[str, Any] = {}
+    for case in cases or peers.PEER_CASES:
+        ours = _peer_case(case)
+        step = _compile_step(ours.method.loss, ours.method.init, ours.data, ours.batch_size,
+                             compiler_options=compiler_options)
+        our_s = step.seconds(repeats, iters)
+        their_s = peers.peer_step_seconds(case, ours.data, repeats, iters or 5)
+        out[case.label] = {"actlib_steps_per_s": 1 / our_s, "peer_steps_per_s": 1 / their_s, "ratio": their_s / our_s,
+                           "actlib_params": int(sum(np.size(x) for x in jax.tree_util.tree_leaves(step.params))),
+                           "peer_params": peers.parameter_count(peers.build_peer(case, ours.data))}
+    return out
 
 
 #: Chapter 3's full cells that :func:`bench_seeds` times: (domain, method).
@@ -631,6 +722,24 @@ def _rows_acf(by_domain: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return rows
 
 
+def _rows_acf_parts(by_domain: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
+    for domain, f in by_domain.items():
+        rows += [(f"ACF step on {domain}, full cell", f"{f['step_s'] * 1e3:.2f}", f"ms ({f['step_gflops']:.1f} GFLOP/s)"),
+                 ("  its encoder, forward + backward", f"{f['encoder_s'] * 1e3:.2f}",
+                  f"ms ({f['encoder_gflops']:.1f} GFLOP/s; {f['encoder_share']:.0%} of the step; the rest: "
+                  "energies, policy, losses, AdamW)")]
+    return rows
+
+
+def _rows_peers(by_case: dict[str, Any], results: dict[str, Any]) -> list[Row]:
+    if "skipped" in by_case:
+        return [("peers (PyTorch counterparts)", "skipped", by_case["skipped"])]
+    return [(label, f"{f['actlib_steps_per_s']:,.2f} / {f['peer_steps_per_s']:,.2f} = {f['ratio']:.2f}x",
+             f"steps/s, actlib / PyTorch eager on 1 thread ({f['actlib_params']:,} / {f['peer_params']:,} parameters)")
+            for label, f in by_case.items()]
+
+
 def _rows_camp(by_mode: dict[str, Any], results: dict[str, Any]) -> list[Row]:
     return _throughput_rows("CAMP on Pinball options", by_mode, lambda mode: ", 32x32 pixels, MLP encoder")
 
@@ -695,6 +804,7 @@ _RUNNERS: dict[str, tuple[Callable[[int], Any], Callable[[Any, dict[str, Any]], 
     "fit": (bench_fit, _rows_fit),
     "r2": (bench_r2, _rows_r2),
     "acf": (lambda repeats: {d: bench_acf(repeats, d) for d in ACF_DOMAINS}, _rows_acf),
+    "acf_parts": (bench_acf_parts, _rows_acf_parts),
     "camp": (bench_camp, _rows_camp),
     "nms": (bench_nms, _rows_nms),
     "seeds": (bench_seeds, _rows_seeds),
@@ -702,6 +812,7 @@ _RUNNERS: dict[str, tuple[Callable[[int], Any], Callable[[Any, dict[str, Any]], 
     "nash": (bench_nash, _rows_nash),
     "metrics": (bench_metrics, _rows_metrics),
     "workers": (bench_workers, _rows_workers),
+    "peers": (bench_peers, _rows_peers),
 }
 
 

@@ -146,3 +146,34 @@ def test_workers_benchmark_pins_each_worker_to_its_own_core():
         assert f["threads"] >= 1
     rows = bench._rows_workers(by_worker, {})
     assert rows[0][0].startswith("worker 0 (cores ") and "CPU s per wall s" in rows[0][2]
+
+
+def test_acf_parts_on_tiny_sizes():
+    by_domain = bench.bench_acf_parts(1, ("grid2d",), n=64, batch=16, iters=2, **FAST)
+    figures = by_domain["grid2d"]
+    assert all(math.isfinite(v) and v > 0 for v in figures.values()), figures
+    assert figures["encoder_share"] == pytest.approx(figures["encoder_s"] / figures["step_s"])
+    assert len(bench._rows_acf_parts(by_domain, {})) == 2
+
+
+def test_peers_benchmark_without_pytorch_says_skipped(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch", None)  # an import of torch now fails
+    monkeypatch.delitem(sys.modules, "actlib.bench_peers", raising=False)
+    by_case = bench.bench_peers(1)
+    assert "PyTorch" in by_case["skipped"]
+    assert bench._rows_peers(by_case, {})[0][1] == "skipped"
+
+
+def test_peer_models_train_as_many_parameters_as_ours():
+    pytest.importorskip("torch", reason="the peers extra (PyTorch) is not installed")
+    import jax
+
+    from actlib import bench_peers as peers
+
+    for case in peers.PEER_CASES:
+        ours = bench._peer_case(case, n=32)
+        params = jax.eval_shape(ours.method.init, jax.random.key(0))
+        count = sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(params))
+        assert count == peers.parameter_count(peers.build_peer(case, ours.data)), case.label
