@@ -351,3 +351,27 @@ def test_plateau_cell_trains_the_pick_to_its_stored_curves_plateau(reference, mo
     assert learning_curves.plateau_cell(DOMAIN, METHOD, (0, 1), directory=reference) is None
     with pytest.raises(ValueError, match="budget"):
         make_cell(DOMAIN, METHOD, mode="quick", budget="plateau")  # an untuned cell has no curve
+
+
+def test_a_study_on_the_reference_generator_is_its_own_and_trains_on_its_data(tmp_path):
+    # Chapter 4's Tables 4.1-4.2 use the reference generator of the toy domains: its search is a
+    # study of its own (name, journal, record), its data are the reference generator's, and its
+    # pick is trained on that generator; the current generator's studies keep their names and records.
+    domain, tiny = "dbn_diagonal", {"steps": 20, "n_train": 256, "n_eval": 128}
+    path = tuning.run_study("markov", domain, 1, directory=tmp_path, progress=False, generator="reference", **tiny)
+    assert path.name == "ch4_dbn_diagonal_markov_reference_quick.jsonl"
+    assert not tuning.journal_path("markov", domain, directory=tmp_path).exists()
+    spec = tuning.study_spec("markov", domain, generator="reference", **tiny)
+    assert spec.attrs()["generator"] == "reference"
+    assert "generator" not in tuning.study_spec("markov", domain, **tiny).attrs()
+    reference_data = tuning.StudyData(spec)
+    current_data = tuning.StudyData(tuning.study_spec("markov", domain, **tiny))
+    assert not np.allclose(reference_data.train.obs, current_data.train.obs)
+    from actlib.envs.collect import collect_domain
+
+    expected = collect_domain(domain, tiny["n_train"], seed=spec.data_seed, generator="reference")
+    np.testing.assert_array_equal(reference_data.train.obs, expected.obs)
+    assert tuning.finished_trials("markov", domain, directory=tmp_path, generator="reference") == 1
+    assert tuning.summary("markov", domain, directory=tmp_path, generator="reference")["study"] == path.stem
+    with pytest.raises(ValueError, match="toy DBN domains only"):
+        tuning.study_spec("markov", "grid2d", generator="reference")

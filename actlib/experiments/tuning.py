@@ -87,6 +87,7 @@ from typing import Any
 import numpy as np
 
 from actlib.config import check_mode
+from actlib.envs.toy_dbn import GENERATORS
 from actlib.experiments.factorization import (
     DOMAINS,
     METHODS,
@@ -230,6 +231,8 @@ class StudySpec:
         mode: the budget's mode (``make_cell``); steps, n_train, n_eval: the budget itself.
         seed: seed of the sampler (:func:`slot_seed`).
         data_seed: the cells' data seed; validation data use ``data_seed + 2``.
+        generator: the toy DBN domains' generator (:data:`actlib.envs.toy_dbn.GENERATORS`);
+            another than ``"current"`` names the study (:func:`study_name`) and enters its record.
     """
 
     method: str
@@ -240,6 +243,7 @@ class StudySpec:
     n_eval: int
     seed: int
     data_seed: int
+    generator: str = "current"
 
     @property
     def validation_seed(self) -> int:
@@ -252,8 +256,12 @@ class StudySpec:
         return first, REDUCTION_FACTOR * first
 
     def attrs(self) -> dict[str, Any]:
-        """What the study stores as its user attribute ``spec`` (JSON)."""
-        return {"format": _FORMAT, **dataclasses.asdict(self), "validation_seed": self.validation_seed,
+        """What the study stores as its user attribute ``spec`` (JSON). The current generator is
+        left out, so the studies stored before the field existed still match their record."""
+        fields = dataclasses.asdict(self)
+        if fields["generator"] == "current":
+            del fields["generator"]
+        return {"format": _FORMAT, **fields, "validation_seed": self.validation_seed,
                 "tuning_seed": TUNING_SEED, "report_steps": list(self.report_steps),
                 "reduction_factor": REDUCTION_FACTOR,
                 "space": {name: dim.describe() for name, dim in SEARCH_SPACES[self.method].items()}}
@@ -266,9 +274,10 @@ def _check_int(name: str, value, minimum: int) -> int:
 
 
 def study_spec(method: str, domain: str, *, mode: str = "quick", seed: int = 0, steps: int | None = None,
-               n_train: int | None = None, n_eval: int | None = None) -> StudySpec:
+               n_train: int | None = None, n_eval: int | None = None, generator: str = "current") -> StudySpec:
     """The :class:`StudySpec` of ``method`` on ``domain`` at ``mode``'s budget (``make_cell``);
-    ``steps``, ``n_train``, ``n_eval`` override it (small values for tests).
+    ``steps``, ``n_train``, ``n_eval`` override it (small values for tests). ``generator``: the
+    toy DBN domains' generator (another than ``"current"`` only on those domains).
 
     Raises:
         KeyError: unknown method or domain (named). ValueError: a bad mode or budget (named).
@@ -278,28 +287,31 @@ def study_spec(method: str, domain: str, *, mode: str = "quick", seed: int = 0, 
     if domain not in _ALL_DOMAINS:
         raise KeyError(f"unknown domain {domain!r}; known: {sorted(_ALL_DOMAINS)}")
     mode = check_mode(mode)
-    cell = make_cell(domain, method, mode=mode)
+    cell = make_cell(domain, method, mode=mode, generator=generator)
     budget = {"steps": cell.steps if steps is None else steps,
               "n_train": cell.n_train if n_train is None else n_train,
               "n_eval": cell.n_eval if n_eval is None else n_eval}
     for name, value in budget.items():
         _check_int(name, value, 1)
     return StudySpec(method=method, domain=domain, mode=mode, seed=_check_int("seed", seed, 0),
-                     data_seed=cell.data_seed, **budget)
+                     data_seed=cell.data_seed, generator=cell.generator, **budget)
 
 
-def study_name(method: str, domain: str, mode: str = "quick") -> str:
-    """``<chapter>_<domain>_<method>_<mode>``, e.g. ``ch3_taxi_acf_quick``."""
-    return f"{chapter_of(domain)}_{domain}_{method}_{mode}"
+def study_name(method: str, domain: str, mode: str = "quick", generator: str = "current") -> str:
+    """``<chapter>_<domain>_<method>_<mode>``, e.g. ``ch3_taxi_acf_quick``; off the current
+    generator ``<chapter>_<domain>_<method>_<generator>_<mode>``."""
+    variant = "" if generator == "current" else f"_{generator}"
+    return f"{chapter_of(domain)}_{domain}_{method}{variant}_{mode}"
 
 
-def journal_path(method: str, domain: str, mode: str = "quick", directory: str | Path | None = None) -> Path:
+def journal_path(method: str, domain: str, mode: str = "quick", directory: str | Path | None = None,
+                 generator: str = "current") -> Path:
     """``<directory>/<study>.jsonl``; the default directory is ``data/tuning`` (``$ACTLIB_DATA``)."""
     if directory is None:
         from actlib.results import data_dir
 
         directory = data_dir() / "tuning"
-    return Path(directory) / f"{study_name(method, domain, mode)}.jsonl"
+    return Path(directory) / f"{study_name(method, domain, mode, generator)}.jsonl"
 
 
 def slot_seed(seed: int, slot: int) -> int:
@@ -442,11 +454,12 @@ class StudyData:
     """A study's training data (``data_seed``) and validation data (``data_seed + 2``)."""
 
     def __init__(self, spec: StudySpec):
-        from actlib.envs import collect
+        from actlib.experiments.factorization import cell_data
         from actlib.methods.acf import observation_mean
 
-        self.train = collect(spec.domain, spec.n_train, seed=spec.data_seed)
-        self.validation = collect(spec.domain, spec.n_eval, seed=spec.validation_seed)
+        cell = _trial_cell(spec, {})  # its generator decides where the data come from
+        self.train = cell_data(cell, spec.n_train, seed=spec.data_seed)
+        self.validation = cell_data(cell, spec.n_eval, seed=spec.validation_seed)
         self.n_actions = int(max(self.train.action.max(), self.validation.action.max())) + 1
         self.input_mean = observation_mean(self.train.obs)
         self.baseline = None
@@ -466,7 +479,7 @@ class StudyData:
 
 def _trial_cell(spec: StudySpec, overrides: Mapping[str, Any]) -> FactorizationCell:
     return make_cell(spec.domain, spec.method, mode=spec.mode, seeds=(TUNING_SEED,), steps=spec.steps,
-                     n_train=spec.n_train, n_eval=spec.n_eval, **overrides)
+                     n_train=spec.n_train, n_eval=spec.n_eval, generator=spec.generator, **overrides)
 
 
 def _objective(trial, spec: StudySpec, data: StudyData) -> float:
@@ -527,13 +540,14 @@ def _finished(study) -> int:
 
 def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", seed: int = 0,
               directory: str | Path | None = None, steps: int | None = None, n_train: int | None = None,
-              n_eval: int | None = None, progress: bool = True) -> Path:
+              n_eval: int | None = None, progress: bool = True, generator: str = "current") -> Path:
     """Run the random search of ``method`` on ``domain`` until ``trials`` trials have finished.
 
     Resumes the journal :func:`journal_path` ``(method, domain, mode, directory)``: finished
     trials (complete or pruned) count, a trial left running by a killed process is marked failed,
     and only the missing trials run. ``steps``, ``n_train``, ``n_eval`` override the mode's
     budget (:func:`study_spec`); a journal made with another budget or seed is refused.
+    ``generator``: the toy DBN domains' generator; another than ``"current"`` is its own study.
 
     Returns:
         The journal's path.
@@ -546,9 +560,10 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
     from optuna.trial import TrialState
 
     trials = _check_int("trials", trials, 1)
-    spec = study_spec(method, domain, mode=mode, seed=seed, steps=steps, n_train=n_train, n_eval=n_eval)
-    path = journal_path(method, domain, spec.mode, directory)
-    name = study_name(method, domain, spec.mode)
+    spec = study_spec(method, domain, mode=mode, seed=seed, steps=steps, n_train=n_train, n_eval=n_eval,
+                      generator=generator)
+    path = journal_path(method, domain, spec.mode, directory, spec.generator)
+    name = study_name(method, domain, spec.mode, spec.generator)
     pruner = optuna.pruners.SuccessiveHalvingPruner(min_resource=spec.report_steps[0],
                                                     reduction_factor=REDUCTION_FACTOR)
     with _exclusive(path):
@@ -635,12 +650,14 @@ def _row(trial) -> dict[str, Any]:
             "config_hash": attrs.get("config", {}).get("config_hash")}
 
 
-def _study(method: str, domain: str, mode: str, directory):
-    spec = study_spec(method, domain, mode=mode)
-    return _load(journal_path(method, domain, spec.mode, directory), study_name(method, domain, spec.mode))
+def _study(method: str, domain: str, mode: str, directory, generator: str = "current"):
+    spec = study_spec(method, domain, mode=mode, generator=generator)
+    return _load(journal_path(method, domain, spec.mode, directory, generator),
+                 study_name(method, domain, spec.mode, generator))
 
 
-def best_config(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> dict[str, Any]:
+def best_config(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,
+                generator: str = "current") -> dict[str, Any]:
     """The overrides of the complete trial with the best validation score:
     ``{"learning_rate", "batch_size", "method_config"}``, for
     ``make_cell(domain, method, mode="full", **best_config(method, domain))``.
@@ -650,7 +667,7 @@ def best_config(method: str, domain: str, *, mode: str = "quick", directory: str
     """
     from optuna.trial import TrialState
 
-    study = _study(method, domain, mode, directory)
+    study = _study(method, domain, mode, directory, generator)
     if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         raise ValueError(f"study {study.study_name!r} has no complete trial yet")
     return config_from_params(method, study.best_trial.params)
@@ -661,15 +678,16 @@ def best_config(method: str, domain: str, *, mode: str = "quick", directory: str
 TRIALS = 16
 
 
-def finished_trials(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> int:
+def finished_trials(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,
+                    generator: str = "current") -> int:
     """How many trials of the study have finished (complete or pruned); 0 without a journal."""
-    if not journal_path(method, domain, mode, directory).is_file():
+    if not journal_path(method, domain, mode, directory, generator).is_file():
         return 0
-    return _finished(_study(method, domain, mode, directory))
+    return _finished(_study(method, domain, mode, directory, generator))
 
 
 def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
-               directory: str | Path | None = None) -> FactorizationCell | None:
+               directory: str | Path | None = None, generator: str = "current") -> FactorizationCell | None:
     """The cell that trains the search's pick on the reported data, or None before the search ends.
 
     The pick is the complete trial with the best validation score (:func:`best_config`) among the
@@ -681,9 +699,9 @@ def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "q
     """
     from optuna.trial import TrialState
 
-    if not journal_path(method, domain, mode, directory).is_file():
+    if not journal_path(method, domain, mode, directory, generator).is_file():
         return None
-    study = _study(method, domain, mode, directory)  # read once
+    study = _study(method, domain, mode, directory, generator)  # read once
     done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
     if len(done) < TRIALS:
         return None
@@ -693,12 +711,14 @@ def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "q
         return None
     best = max(complete, key=lambda t: t.value)
     spec = study.user_attrs["spec"]  # the search's budget: the mode's, unless a test shrank it
-    return make_cell(domain, method, mode=mode, seeds=tuple(seeds), tuned=study_name(method, domain, mode),
+    return make_cell(domain, method, mode=mode, seeds=tuple(seeds), tuned=study_name(method, domain, mode, generator),
+                     generator=generator,
                      steps=spec["steps"], n_train=spec["n_train"], n_eval=spec["n_eval"],
                      **config_from_params(method, best.params))
 
 
-def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None) -> dict[str, Any]:
+def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,
+            generator: str = "current") -> dict[str, Any]:
     """Every trial of the study as a JSON-able table, and the picks of two criteria.
 
     Returns:
@@ -710,7 +730,7 @@ def summary(method: str, domain: str, *, mode: str = "quick", directory: str | P
         training loss (None when no trial completed), each ``{"number", "value", "final_loss",
         "config"}``.
     """
-    study = _study(method, domain, mode, directory)
+    study = _study(method, domain, mode, directory, generator)
     rows = [_row(t) for t in study.get_trials(deepcopy=False)]
     complete = [r for r in rows if r["state"] == "COMPLETE" and r["value"] is not None]
 
@@ -757,6 +777,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", default="quick", help="budget of each trial: quick or full (default quick)")
     parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     parser.add_argument("--directory", default=None, help="journal folder (default data/tuning)")
+    parser.add_argument("--generator", default="current", choices=GENERATORS,
+                        help="the toy DBN domains' generator (default current; Chapter 4's tables use reference)")
     parser.add_argument("--summary", action="store_true", help="print the studies' tables and exit")
     args = parser.parse_args(argv)
     methods = [m.strip() for m in args.method.split(",") if m.strip()]
@@ -765,8 +787,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--method: unknown {unknown or args.method!r}; known: {', '.join(sorted(METHODS))}")
     if not args.summary:
         run_in_turn(methods, args.domain, args.trials, step=args.step, mode=args.mode, seed=args.seed,
-                    directory=args.directory)
-    tables = [summary(m, args.domain, mode=args.mode, directory=args.directory) for m in methods]
+                    directory=args.directory, generator=args.generator)
+    tables = [summary(m, args.domain, mode=args.mode, directory=args.directory, generator=args.generator)
+              for m in methods]
     print(json.dumps(tables[0] if len(tables) == 1 else tables, indent=1))
     return 0
 
