@@ -426,7 +426,6 @@ def _acf_parts(case: _StepCase, repeats: int, iters: int | None, compiler_option
             "encoder_gflops": _flops(encoder) / encoder_s / 1e9, "encoder_share": encoder_s / step_s}
 
 
-
 def _peer_case(case, n: int = 2_048) -> _StepCase:
     """Our method at a :class:`actlib.bench_peers.PeerCase`'s sizes, on random data of its shapes
     (a step's cost depends on the shapes only): float features or uint8 pixels."""
@@ -466,10 +465,11 @@ def bench_peers(repeats: int, cases: Sequence[Any] | None = None, *, iters: int 
         step = _compile_step(ours.method.loss, ours.method.init, ours.data, ours.batch_size,
                              compiler_options=compiler_options)
         our_s = step.seconds(repeats, iters)
-        their_s = peers.peer_step_seconds(case, ours.data, repeats, iters or 5)
+        model = peers.build_peer(case, ours.data)
+        their_s = peers.peer_step_seconds(model, ours.data, case.batch_size, repeats, iters or 5)
         out[case.label] = {"actlib_steps_per_s": 1 / our_s, "peer_steps_per_s": 1 / their_s, "ratio": their_s / our_s,
                            "actlib_params": int(sum(np.size(x) for x in jax.tree_util.tree_leaves(step.params))),
-                           "peer_params": peers.parameter_count(peers.build_peer(case, ours.data))}
+                           "peer_params": peers.parameter_count(model)}
     return out
 
 

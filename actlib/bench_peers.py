@@ -167,7 +167,9 @@ def parameter_count(model: nn.Module) -> int:
 
 
 def build_peer(case: PeerCase, data: dict[str, np.ndarray]) -> nn.Module:
-    """The PyTorch model of ``case`` (``data``: the arrays the JAX side trains on)."""
+    """The PyTorch model of ``case`` (``data``: the arrays the JAX side trains on), initialised
+    from seed 0."""
+    torch.manual_seed(0)
     if case.method == "dms":
         return TorchDMS(case.obs_shape[0], case.n_factors, case.n_actions, **case.config)
     if case.method == "markov":
@@ -176,17 +178,14 @@ def build_peer(case: PeerCase, data: dict[str, np.ndarray]) -> nn.Module:
     raise KeyError(f"case.method: unknown method {case.method!r}; known: 'dms', 'markov'")
 
 
-def peer_step_seconds(case: PeerCase, data: dict[str, np.ndarray], repeats: int, iters: int = 5,
-                      learning_rate: float = 1e-3) -> float:
-    """Median seconds of one eager PyTorch training step (loss, backward, AdamW) on one thread,
-    on the fixed minibatch ``data[:batch_size]``, after a warm-up step."""
+def peer_step_seconds(model: nn.Module, data: dict[str, np.ndarray], batch_size: int, repeats: int,
+                      iters: int = 5, learning_rate: float = 1e-3) -> float:
+    """Median seconds of one eager PyTorch training step of ``model`` (loss, backward, AdamW) on
+    one thread, on the fixed minibatch ``data[:batch_size]``, after a warm-up step."""
     torch.set_num_threads(1)
-    torch.manual_seed(0)
-    model = build_peer(case, data)
     optimizer = torch.optim.AdamW(model.parameters(), lr=learning_rate)
-    b = case.batch_size
-    obs, next_obs = (torch.as_tensor(data[k][:b]) for k in ("obs", "next_obs"))
-    actions = torch.as_tensor(data["action"][:b]).long()
+    obs, next_obs = (torch.as_tensor(data[k][:batch_size]) for k in ("obs", "next_obs"))
+    actions = torch.as_tensor(data["action"][:batch_size]).long()
 
     def step():
         optimizer.zero_grad(set_to_none=True)
