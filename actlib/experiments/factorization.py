@@ -29,7 +29,7 @@ from actlib.experiments.protocol import Run
 from actlib.training_state import TrainingState, training_state_dir
 
 __all__ = ["DOMAINS", "TOY_DBN_DOMAINS", "METHODS", "ACF_ABLATIONS", "FactorizationCell", "TrainedCell", "make_cell", "cell_data",
-           "train_cell", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
+           "train_cell", "training_subset", "training_state", "score_latents", "score_cell", "run_cell", "summarise", "chapter_of",
            "n_factors"]
 
 #: Domains of §3.3 (Table 3.2) and their number of ground-truth factors K (also the latent
@@ -299,6 +299,13 @@ def cell_data(cell: FactorizationCell, n: int, *, seed: int, domain_overrides: S
     return collect(cell.domain, n, seed=seed)
 
 
+def training_subset(train, n: int, *, seed: int):
+    """``n`` of the transitions ``train`` drawn without replacement with ``seed``, in their order
+    (the transitions where Nash-ACF computes its frozen signals)."""
+    chosen = np.random.default_rng(seed).permutation(len(train))[:n]
+    return train.take(np.sort(chosen))
+
+
 def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: int = 0,
                resume: bool = False, domain_overrides: Sequence[tuple[str, float]] = ()) -> TrainedCell:
     """Collect the cell's data (:func:`cell_data`) and train all its seeds (in one ``vmap`` on an
@@ -328,10 +335,7 @@ def train_cell(cell: FactorizationCell, *, progress: bool = True, keep_train: in
                  seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress,
                  desc=f"{cell.method} on {cell.domain}", state=training_state(cell) if resume else None,
                  **execution)
-    subset = None
-    if keep_train:
-        chosen = np.random.default_rng(cell.data_seed).permutation(len(train))[:keep_train]
-        subset = train.take(np.sort(chosen))
+    subset = training_subset(train, keep_train, seed=cell.data_seed) if keep_train else None
     return TrainedCell(cell, method, result.params, evaluation, result.losses, collect_s,
                        result.wall_time_s, subset, result.resumed_from, execution)
 

@@ -38,8 +38,8 @@ from actlib.experiments.factorization import (
 )
 from actlib.experiments.protocol import ChapterPlan, Run
 
-__all__ = ["VARIANTS", "NashCell", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
-           "TABLE_4_1_GENERATOR", "table_cell", "runs", "PLAN"]
+__all__ = ["VARIANTS", "ADAPTER_FIELDS", "NashCell", "train_adapter", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
+           "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "table_cell", "tuned_table_cell", "runs", "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -51,6 +51,8 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "ws_t": ("weighted_sum", "temporal"),
 }
 _SUMMARY_KEYS = ("diag", "off_mean", "off_max")
+#: Adapter settings a variant may set apart from the cell's (:attr:`NashCell.variant_settings`).
+ADAPTER_FIELDS = ("adapter_learning_rate", "adapter_layers", "factor_disagreement", "action_weight")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +77,13 @@ class NashCell(Run):
             :class:`actlib.envs.toy_dbn.ToyDBN`); the default ``()`` keeps the config (and hash).
         factor_disagreement: the factor players' ``d_f`` (:data:`actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`);
             the default ``"K"`` keeps the config (and hash) as before the option existed.
+        variant_settings: ``(variant, ((field, value), ...))`` pairs: per variant, adapter settings
+            of :data:`ADAPTER_FIELDS` that replace the cell's (a tuned cell's searched picks,
+            :mod:`actlib.experiments.nash_tuning`); ``action_weight`` is the weighted sum's ``w``
+            (:class:`actlib.methods.nash_acf.NashACFConfig`). The default ``()`` keeps the config.
+        tuned: the adapter searches whose picks ``variant_settings`` hold (their common study
+            prefix, e.g. ``"ch4_dbn_diagonal_nash_reference_quick"``); such a cell is named
+            ``ch4_<domain>_nash_tuned[_<generator>]``. ``""``: untuned.
     """
 
     pretrain: FactorizationCell
@@ -88,6 +97,8 @@ class NashCell(Run):
     generator: str = "current"
     factor_disagreement: str = "K"
     domain_overrides: tuple[tuple[str, float], ...] = ()
+    variant_settings: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    tuned: str = ""
 
     def __post_init__(self):
         if self.pretrain.method != "acf":
@@ -105,6 +116,12 @@ class NashCell(Run):
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown or not self.variants:
             raise KeyError(f"unknown or missing variants {unknown}; known: {sorted(VARIANTS)}")
+        for variant, settings in self.variant_settings:
+            if variant not in self.variants:
+                raise KeyError(f"variant_settings: {variant!r} is not a variant of the cell {list(self.variants)}")
+            unknown = sorted({field for field, _ in settings} - set(ADAPTER_FIELDS))
+            if unknown:
+                raise KeyError(f"variant_settings of {variant!r}: {unknown} are not adapter settings {ADAPTER_FIELDS}")
         if self.n_signal > self.pretrain.n_train:
             raise ValueError(f"n_signal ({self.n_signal}) exceeds the training set ({self.pretrain.n_train})")
 
@@ -118,8 +135,8 @@ class NashCell(Run):
 
     @property
     def name(self) -> str:
-        """Result name: ``ch4_<domain>_nash`` (``ch4_<domain>_nash_<generator>`` off the current generator)."""
-        suffix = ("" if self.generator == "current" else f"_{self.generator}") + "".join(
+        """Result name: ``ch4_<domain>_nash[_tuned]`` (``_<generator>`` added off the current generator)."""
+        suffix = ("_tuned" if self.tuned else "") + ("" if self.generator == "current" else f"_{self.generator}") + "".join(
             f"_{key}{value:g}" for key, value in self.domain_overrides)
         return f"ch4_{self.domain}_nash{suffix}"
 
@@ -128,10 +145,19 @@ class NashCell(Run):
         config["pretrain"] = self.pretrain.as_config()
         config["variants"] = list(self.variants)
         config["domain_overrides"] = [list(pair) for pair in self.domain_overrides]
-        for key, default in (("generator", "current"), ("factor_disagreement", "K"), ("domain_overrides", [])):
+        config["variant_settings"] = {variant: dict(settings) for variant, settings in self.variant_settings}
+        for key, default in (("generator", "current"), ("factor_disagreement", "K"), ("domain_overrides", []),
+                             ("variant_settings", {}), ("tuned", "")):
             if config[key] == default:  # cells with the defaults keep the hashes they had before the option
                 del config[key]
         return config
+
+    def adapter_settings(self, variant: str) -> dict[str, Any]:
+        """The adapter settings of ``variant`` (:data:`ADAPTER_FIELDS`): the cell's, with the
+        variant's own from ``variant_settings`` on top."""
+        base = {"adapter_learning_rate": self.adapter_learning_rate, "adapter_layers": self.adapter_layers,
+                "factor_disagreement": self.factor_disagreement, "action_weight": 1.0}
+        return {**base, **dict(dict(self.variant_settings).get(variant, ()))}
 
     @property
     def budget(self) -> str:
@@ -168,6 +194,38 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
     return trained._replace(cell=cell.pretrain)
 
 
+def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, steps: int, batch_size: int,
+                  adapter_learning_rate: float, adapter_layers: int, factor_disagreement: str,
+                  action_weight: float = 1.0, hidden: int = 64, seed: int = 0, progress: bool = False,
+                  desc: str = ""):
+    """Phase 2 of Algorithm 2 for one variant: the adapter trained from the identity on frozen signals.
+
+    Args:
+        variant: a key of :data:`VARIANTS`.
+        signals: :class:`actlib.methods.nash_acf.SparsitySignals` of ``N`` training transitions.
+        n_factors, n_actions: K and |A|.
+        steps, batch_size, adapter_learning_rate: AdamW budget (``batch_size`` capped at ``N``).
+        adapter_layers, hidden, factor_disagreement, action_weight: the adapter and the objective
+            (:class:`actlib.methods.nash_acf.NashACFConfig`); ``action_weight`` counts for the
+            weighted sums only (1 for the Nash variants).
+        seed: the minibatch seed.
+
+    Returns:
+        ``(method, result)``: the :class:`actlib.methods.nash_acf.NashACF` and :func:`actlib.train.fit`'s result.
+    """
+    from actlib.methods.nash_acf import NashACFConfig, nash_acf
+    from actlib.train import fit
+
+    objective, players = VARIANTS[variant]
+    method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
+                                    adapter_layers=adapter_layers, adapter_hidden=hidden,
+                                    factor_disagreement=factor_disagreement, action_weight=action_weight))
+    n = int(signals.cross_hessian.shape[0])
+    result = fit(method.loss, method.init, signals._asdict(), steps=steps, batch_size=min(batch_size, n), seed=seed,
+                 learning_rate=adapter_learning_rate, progress=progress, desc=desc or f"{variant} adapter")
+    return method, result
+
+
 def _summaries(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {"per_seed": rows, "summary": summarise([r["corrected"] for r in rows], keys=_SUMMARY_KEYS)}
 
@@ -176,9 +234,8 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
     """Run both phases of ``cell`` and score them (see the module docstring). JSON-ready."""
     import jax
 
-    from actlib.methods.nash_acf import NashACFConfig, nash_acf, sparsity_signals
+    from actlib.methods.nash_acf import sparsity_signals
     from actlib.metrics import baseline_r2
-    from actlib.train import fit
 
     trained = _pretrain(cell, progress=progress)
     states = trained.evaluation.state
@@ -209,19 +266,15 @@ def run_nash_cell(cell: NashCell, *, progress: bool = True) -> dict[str, Any]:
 
         utilities_before = None  # the players' utilities at the identity adapter: the same for every variant
         for variant in cell.variants:
-            objective, players = VARIANTS[variant]
-            method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
-                                            adapter_layers=cell.adapter_layers,
-                                            adapter_hidden=cell.adapter_hidden,
-                                            factor_disagreement=cell.factor_disagreement))
+            start = time.perf_counter()
+            method, result = train_adapter(variant, signals, n_factors=n_factors, n_actions=n_actions,
+                                           steps=cell.adapter_steps, batch_size=cell.adapter_batch_size,
+                                           hidden=cell.adapter_hidden, seed=seed, progress=progress,
+                                           desc=f"{variant} on {cell.domain} (seed {seed})",
+                                           **cell.adapter_settings(variant))
+            timing["adapter"] += time.perf_counter() - start
             if utilities_before is None:
                 utilities_before = method.utilities(method.init(jax.random.key(0)), signals)
-            start = time.perf_counter()
-            result = fit(method.loss, method.init, signals._asdict(), steps=cell.adapter_steps,
-                         batch_size=min(cell.adapter_batch_size, cell.n_signal), seed=seed,
-                         learning_rate=cell.adapter_learning_rate, progress=progress,
-                         desc=f"{variant} on {cell.domain} (seed {seed})")
-            timing["adapter"] += time.perf_counter() - start
             start = time.perf_counter()
             utilities_after = method.utilities(result.params, signals)
             after = score_latents(np.asarray(method.adapt(result.params, z_eval)), states, seed=seed,
@@ -276,10 +329,36 @@ def table_cell(domain: str, method: str = "nash", *, mode: Mode | None = None) -
     return make_cell(domain, method, mode=mode, generator=TABLE_4_1_GENERATOR)
 
 
+#: Seeds of the tuned runs (the thesis: "mean ± std over 5 seeds (tuned by random search)").
+TUNED_SEEDS = (0, 1, 2, 3, 4)
+#: Budget of the searches, and so of the tuned runs (as Chapter 3's).
+TUNED_MODE = "quick"
+
+
+def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
+    """The tuned cell of ``method`` on a toy domain of Tables 4.1-4.2, or None while its searches
+    run: a baseline's pick (:func:`actlib.experiments.tuning.tuned_cell`, named
+    ``ch4_<domain>_<method>_tuned_reference``), or for ``"nash"`` ACF's pick with each adapter
+    variant's pick (:func:`actlib.experiments.nash_tuning.tuned_nash_cell`,
+    ``ch4_<domain>_nash_tuned_reference``), trained with :data:`TUNED_SEEDS` at the searches' budget."""
+    from actlib.experiments.nash_tuning import tuned_nash_cell
+    from actlib.experiments.tuning import tuned_cell
+
+    if domain not in TOY_DBN_DOMAINS:
+        raise KeyError(f"domain: the tuned cells of Tables 4.1-4.2 exist on the toy DBN domains "
+                       f"{sorted(TOY_DBN_DOMAINS)}; got {domain!r}")
+    if method == "nash":
+        return tuned_nash_cell(domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+    if method not in BASELINES:
+        raise ValueError(f"method: one of 'nash', {', '.join(map(repr, BASELINES))}; got {method!r}")
+    return tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+
+
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
     """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
     six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
-    the A+T adapter only."""
+    the A+T adapter only. In full mode also the tuned cells of every (method, toy domain) whose
+    searches have finished (:func:`tuned_table_cell`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -287,6 +366,10 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         out += [table_cell(domain, mode=mode) for domain in chosen]
     out += [table_cell(domain, method, mode=mode) for domain in chosen if domain in TOY_DBN_DOMAINS
             for method in wanted if method != "nash"]
+    if check_mode(mode) == "full":
+        tuned = (tuned_table_cell(domain, method) for domain in chosen if domain in TOY_DBN_DOMAINS
+                 for method in wanted)
+        out += [cell for cell in tuned if cell is not None]
     return out
 
 

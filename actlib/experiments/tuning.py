@@ -102,7 +102,8 @@ from actlib.experiments.factorization import (
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "StudyData", "SegmentTrainer", "main"]
+           "TRIALS", "finished_trials", "tuned_cell", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
+           "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
 TUNING_SEED = 0
@@ -482,22 +483,28 @@ def _trial_cell(spec: StudySpec, overrides: Mapping[str, Any]) -> FactorizationC
                      n_train=spec.n_train, n_eval=spec.n_eval, generator=spec.generator, **overrides)
 
 
+def cell_trainer(cell: FactorizationCell, data: StudyData) -> SegmentTrainer:
+    """A :class:`SegmentTrainer` of ``cell``'s method and configuration on ``data``'s training set,
+    with seed :data:`TUNING_SEED` (what a trial trains, and what the adapter searches pretrain)."""
+    from actlib.experiments.factorization import training_execution
+
+    method = METHODS[cell.method](n_factors(cell.domain), data.n_actions, data.train.obs.shape[1:],
+                                  input_mean=data.input_mean, **dict(cell.method_config))
+    batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
+    return SegmentTrainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
+                          learning_rate=cell.learning_rate,
+                          execution=training_execution(method, data.train.obs.shape[1:]))
+
+
 def _objective(trial, spec: StudySpec, data: StudyData) -> float:
     """Train and score one sampled configuration; raises ``optuna.TrialPruned`` when pruned."""
     import optuna
-
-    from actlib.experiments.factorization import training_execution
 
     start, start_cpu = time.perf_counter(), time.process_time()
     space = SEARCH_SPACES[spec.method]
     cell = _trial_cell(spec, config_from_params(spec.method, {n: d.suggest(trial, n) for n, d in space.items()}))
     trial.set_user_attr("config", {**cell.as_config(), "config_hash": cell.config_hash})
-    method = METHODS[spec.method](n_factors(spec.domain), data.n_actions, data.train.obs.shape[1:],
-                                  input_mean=data.input_mean, **dict(cell.method_config))
-    batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
-    trainer = SegmentTrainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
-                       learning_rate=cell.learning_rate,
-                       execution=training_execution(method, data.train.obs.shape[1:]))
+    trainer = cell_trainer(cell, data)
     chunk = math.gcd(*spec.report_steps, spec.steps)
 
     def record(**extra) -> None:
@@ -557,15 +564,41 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
         journal of another budget. RuntimeError: another process holds the study.
     """
     import optuna
-    from optuna.trial import TrialState
 
     trials = _check_int("trials", trials, 1)
     spec = study_spec(method, domain, mode=mode, seed=seed, steps=steps, n_train=n_train, n_eval=n_eval,
                       generator=generator)
-    path = journal_path(method, domain, spec.mode, directory, spec.generator)
-    name = study_name(method, domain, spec.mode, spec.generator)
     pruner = optuna.pruners.SuccessiveHalvingPruner(min_resource=spec.report_steps[0],
                                                     reduction_factor=REDUCTION_FACTOR)
+    data: list[StudyData] = []  # collected once, when the first missing trial starts
+
+    def objective(trial) -> float:
+        if not data:
+            data.append(StudyData(spec))
+        return _objective(trial, spec, data[0])
+
+    return run_search(journal_path(method, domain, spec.mode, directory, spec.generator),
+                      study_name(method, domain, spec.mode, spec.generator), spec.attrs(), trials, objective,
+                      seed=spec.seed, pruner=pruner, progress=progress)
+
+
+def run_search(path: Path, name: str, attrs: dict[str, Any], trials: int, objective, *, seed: int,
+               pruner=None, progress: bool = True) -> Path:
+    """The journaled random search under :func:`run_study` (and the adapter searches of
+    :mod:`actlib.experiments.nash_tuning`): run ``objective(trial) -> value`` until ``trials`` trials
+    of the study ``name`` in the journal ``path`` have finished.
+
+    The study records ``attrs`` as its ``spec`` and refuses to resume under other ones; the
+    ``k``-th finished trial's sampler is seeded with :func:`slot_seed` ``(seed, k)``; a trial left
+    running by a killed process is marked failed; ``objective`` raising ``optuna.TrialPruned``
+    prunes its trial, any other exception fails it and propagates. One process per journal.
+
+    Returns:
+        ``path``.
+    """
+    import optuna
+    from optuna.trial import TrialState
+
     with _exclusive(path):
         _drop_unfinished_last_line(path)
         storage = _storage(path)
@@ -575,21 +608,18 @@ def run_study(method: str, domain: str, trials: int, *, mode: str = "quick", see
         else:
             study = optuna.create_study(study_name=name, storage=storage, direction="maximize")
         if "spec" not in study.user_attrs:
-            study.set_user_attr("spec", spec.attrs())
-        elif study.user_attrs["spec"] != json.loads(json.dumps(spec.attrs())):
+            study.set_user_attr("spec", attrs)
+        elif study.user_attrs["spec"] != json.loads(json.dumps(attrs)):
             raise ValueError(f"{path} holds a study with another budget, seed or space "
-                             f"({study.user_attrs['spec']}), not {spec.attrs()}: use another directory")
+                             f"({study.user_attrs['spec']}), not {attrs}: use another directory")
         for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
             study.tell(stale.number, state=TrialState.FAIL)
-        data = None
         while (done := _finished(study)) < trials:
-            if data is None:
-                data = StudyData(spec)
-            sampler = optuna.samplers.RandomSampler(seed=slot_seed(spec.seed, done))
+            sampler = optuna.samplers.RandomSampler(seed=slot_seed(seed, done))
             study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
             trial = study.ask()
             try:
-                value = _objective(trial, spec, data)
+                value = objective(trial)
             except optuna.TrialPruned:
                 study.tell(trial, state=TrialState.PRUNED)
             except BaseException:

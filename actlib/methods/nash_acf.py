@@ -30,8 +30,11 @@ its gradient bounded by ``1 / log_eps``) at the disagreement point itself.
 
 Variants (Tables 4.1-4.2): ``players`` = ``"action+temporal"`` (A+T), ``"action"`` (A: the action
 players only) or ``"temporal"`` (T: row and column players); ``objective`` = ``"nash"`` or
-``"weighted_sum"``, which instead maximises ``Σ (d − ℓ)`` over the same players with unit weights
-(i.e. minimises the summed Hoyer measures), the additive scalarisation the bargaining replaces.
+``"weighted_sum"``, which instead maximises ``w Σ_i (d_a − ℓ_action^i) + Σ_i (d_f − ℓ_row^i) + Σ_i (d_f − ℓ_col^i)``
+over the same players (i.e. minimises a weighted sum of the Hoyer measures), the additive
+scalarisation the bargaining replaces; ``action_weight`` is ``w`` (default 1: unit weights). The
+thesis tunes every method per domain (Table 4.2), so the weighted-sum baseline's search tunes ``w``
+(:mod:`actlib.experiments.nash_tuning`). The Nash product has no weights.
 
 Implementation note: because ``g`` and ``E~`` are frozen, ``H~`` and ``Δ~`` at the training
 transitions do not depend on ``phi``. :func:`sparsity_signals` computes them once (one
@@ -79,6 +82,8 @@ class NashACFConfig:
             (0: the invertible linear adapter alone, the measured best on the toy DBN domains).
         log_eps: added inside each log of Eq. 4.31 (guard at the disagreement point).
         factor_disagreement: ``"K"`` (default, ``d_f = K``) or ``"K-1"`` (``d_f = K − 1``, §4.4).
+        action_weight: ``w``, the action players' weight in the weighted sum (``objective="weighted_sum"``
+            only; the temporal players weigh 1). Must stay 1 with the Nash objective, which has no weights.
         hoyer_eps: added to ``||v||²`` in the Hoyer measure (``M(0) = 0``).
     """
 
@@ -92,6 +97,7 @@ class NashACFConfig:
     log_eps: float = 1e-3
     hoyer_eps: float = 1e-12
     factor_disagreement: str = "K"
+    action_weight: float = 1.0
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('adapter_hidden',))
@@ -106,6 +112,10 @@ class NashACFConfig:
         checks.one_of("factor_disagreement", self.factor_disagreement, FACTOR_DISAGREEMENTS)
         checks.positive("log_eps", self.log_eps)
         checks.positive("hoyer_eps", self.hoyer_eps)
+        checks.positive("action_weight", self.action_weight)
+        if self.objective == "nash" and self.action_weight != 1.0:
+            raise ValueError(f"action_weight weighs the weighted-sum objective only; the Nash product has no "
+                             f"weights, so it must be 1 with objective='nash' (got {self.action_weight})")
 
     @property
     def disagreement(self) -> tuple[float, float]:
@@ -206,8 +216,9 @@ def player_utilities(hessian, delta, *, eps: float = 1e-12) -> dict[str, jax.Arr
 
 
 def bargaining_objective(utilities, *, disagreement: tuple[float, float], players: str = "action+temporal",
-                         objective: str = "nash", log_eps: float = 1e-3, clip: bool = False):
-    """The scalar the adapter maximises: Eq. 4.31 (``"nash"``) or the unweighted sum.
+                         objective: str = "nash", log_eps: float = 1e-3, clip: bool = False,
+                         action_weight: float = 1.0):
+    """The scalar the adapter maximises: Eq. 4.31 (``"nash"``) or the weighted sum of the gains.
 
     Args:
         utilities: :func:`player_utilities` output.
@@ -215,23 +226,26 @@ def bargaining_objective(utilities, *, disagreement: tuple[float, float], player
         players: one of :data:`PLAYERS`; objective: one of :data:`OBJECTIVES`.
         log_eps: guard inside each log.
         clip: clip every gain ``d − ℓ`` at 0 first (needed when ``d_f < K``: a denser row's gain is negative).
+        action_weight: the action players' weight in the weighted sum (ignored by ``"nash"``).
     """
     if players not in PLAYERS:
         raise ValueError(f"unknown players {players!r}; expected one of {PLAYERS}")
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; expected one of {OBJECTIVES}")
     d_action, d_factor = disagreement
-    gains = []
+    gains, weights = [], []
     if players in ("action+temporal", "action"):
         gains.append(d_action - utilities["action"])
+        weights.append(jnp.full_like(gains[-1], action_weight))
     if players in ("action+temporal", "temporal"):
         gains += [d_factor - utilities["row"], d_factor - utilities["col"]]
+        weights += [jnp.ones_like(gains[-1])] * 2
     gains = jnp.concatenate(gains)
     if clip:
         gains = jnp.maximum(gains, 0.0)
     if objective == "nash":
         return jnp.log(gains + log_eps).sum()
-    return gains.sum()
+    return (jnp.concatenate(weights) * gains).sum()
 
 
 class NashACF(NamedTuple):
@@ -280,7 +294,7 @@ def nash_acf(config: NashACFConfig) -> NashACF:
         values = utilities(phi, batch)
         value = bargaining_objective(values, disagreement=config.disagreement, players=config.players,
                                      objective=config.objective, log_eps=config.log_eps,
-                                     clip=config.factor_disagreement != "K")
+                                     clip=config.factor_disagreement != "K", action_weight=config.action_weight)
         aux = {f"ell_{name}": v.mean() for name, v in values.items()}
         return -value, aux
 
