@@ -65,7 +65,9 @@ def test_an_adapter_search_needs_acf_s_finished_search(tmp_path):
     with pytest.raises(ValueError, match="python -m actlib.experiments.tuning --method acf"):
         nash_tuning.adapter_study_spec(DOMAIN, "nash_at", directory=tmp_path)
     with pytest.raises(KeyError, match="domain"):
-        nash_tuning.adapter_study_spec("taxi", "nash_at", directory=tmp_path)
+        nash_tuning.adapter_study_spec("grid2d", "nash_at", directory=tmp_path)
+    with pytest.raises(ValueError, match="generator"):
+        nash_tuning.adapter_study_spec("taxi", "nash_at", generator="reference", directory=tmp_path)
 
 
 def test_a_trial_is_the_adapter_trained_on_acf_s_pick_and_scored_on_validation(searched, monkeypatch):
@@ -120,3 +122,18 @@ def test_variant_settings_enter_the_config_only_when_given():
     with pytest.raises(KeyError, match="not a variant"):
         nash.make_nash_cell(DOMAIN, mode="quick", variants=("nash_at",),
                             variant_settings=(("ws_at", (("action_weight", 2.0),)),))
+
+
+def test_table_4_3_s_tuned_cell_waits_for_its_adapter_search(tmp_path):
+    # Chapter 3's Taxi ACF search is finished and committed; without an adapter search no tuned
+    # Table 4.3 cell exists, and a baseline has none at all.
+    import shutil
+
+    shutil.copy(tuning.journal_path("acf", "taxi"), tmp_path)
+    assert tuning.tuned_cell("acf", "taxi", (0,), directory=tmp_path) is not None
+    assert nash_tuning.tuned_nash_cell("taxi", (0,), generator="current", variants=("nash_at",),
+                                       directory=tmp_path) is None
+    with pytest.raises(ValueError, match="method"):
+        nash.tuned_table_cell("taxi", "gcl")
+    with pytest.raises(KeyError, match="domain"):
+        nash.tuned_table_cell("grid2d")

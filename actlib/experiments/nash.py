@@ -340,13 +340,19 @@ def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
     run: a baseline's pick (:func:`actlib.experiments.tuning.tuned_cell`, named
     ``ch4_<domain>_<method>_tuned_reference``), or for ``"nash"`` ACF's pick with each adapter
     variant's pick (:func:`actlib.experiments.nash_tuning.tuned_nash_cell`,
-    ``ch4_<domain>_nash_tuned_reference``), trained with :data:`TUNED_SEEDS` at the searches' budget."""
+    ``ch4_<domain>_nash_tuned_reference``), trained with :data:`TUNED_SEEDS` at the searches' budget.
+    On Taxi and DoorKey (Table 4.3): Chapter 3's ACF pick with the A+T adapter's pick
+    (``ch4_<domain>_nash_tuned``)."""
     from actlib.experiments.nash_tuning import tuned_nash_cell
     from actlib.experiments.tuning import tuned_cell
 
+    if domain in TABLE_4_3_DOMAINS:
+        if method != "nash":
+            raise ValueError(f"method: Table 4.3 runs the Nash cell only on {domain!r}; got {method!r}")
+        return tuned_nash_cell(domain, TUNED_SEEDS, mode=TUNED_MODE, generator="current", variants=("nash_at",))
     if domain not in TOY_DBN_DOMAINS:
-        raise KeyError(f"domain: the tuned cells of Tables 4.1-4.2 exist on the toy DBN domains "
-                       f"{sorted(TOY_DBN_DOMAINS)}; got {domain!r}")
+        raise KeyError(f"domain: tuned Chapter 4 cells exist on {[*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS]}; "
+                       f"got {domain!r}")
     if method == "nash":
         return tuned_nash_cell(domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
     if method not in BASELINES:
@@ -367,8 +373,8 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     out += [table_cell(domain, method, mode=mode) for domain in chosen if domain in TOY_DBN_DOMAINS
             for method in wanted if method != "nash"]
     if check_mode(mode) == "full":
-        tuned = (tuned_table_cell(domain, method) for domain in chosen if domain in TOY_DBN_DOMAINS
-                 for method in wanted)
+        tuned = (tuned_table_cell(domain, method) for domain in chosen for method in wanted
+                 if domain in TOY_DBN_DOMAINS or method == "nash")
         out += [cell for cell in tuned if cell is not None]
     return out
 

@@ -23,6 +23,8 @@ trial of every variant draws the same learning rate and adapter (common random n
 trials are not pruned: a whole trial costs about what ACF's pretraining costs in a few hundred
 steps. Records, resuming and refusals are those of :func:`actlib.experiments.tuning.run_search`
 (one Optuna journal per study, ``data/tuning/ch4_<domain>_<variant>_<generator>_<mode>.jsonl``).
+Table 4.3's Taxi and DoorKey get the same search (``--domain taxi``, the A+T variant is the one
+the table reports) on the pick of Chapter 3's ACF search.
 
 :func:`tuned_nash_cell` turns finished searches into the Nash cell that trains ACF's pick with the
 thesis's five seeds and every variant with its own pick (:attr:`~actlib.experiments.nash.NashCell.variant_settings`),
@@ -51,9 +53,10 @@ import numpy as np
 from actlib.config import check_mode
 from actlib.envs.toy_dbn import GENERATORS
 from actlib.experiments import tuning
-from actlib.experiments.factorization import TOY_DBN_DOMAINS, chapter_of, training_subset
+from actlib.experiments.factorization import TOY_DBN_DOMAINS, training_subset
 from actlib.experiments.nash import (
     ADAPTER_FIELDS,
+    TABLE_4_3_DOMAINS,
     VARIANTS,
     NashCell,
     make_nash_cell,
@@ -70,11 +73,13 @@ from actlib.experiments.tuning import (
     tuned_cell,
 )
 
-__all__ = ["ADAPTER_SPACE", "ACTION_WEIGHT", "adapter_space", "AdapterStudySpec", "adapter_study_spec",
+__all__ = ["SEARCH_DOMAINS", "default_generator", "ADAPTER_SPACE", "ACTION_WEIGHT", "adapter_space", "AdapterStudySpec", "adapter_study_spec",
            "adapter_study_name", "adapter_journal_path", "AdapterSearchData", "run_adapter_study",
            "run_adapter_studies", "adapter_summary", "tuned_nash_cell", "main"]
 
 _FORMAT = 1
+#: Where the adapter searches run: the toy domains of Tables 4.1-4.2 and Table 4.3's Taxi and DoorKey.
+SEARCH_DOMAINS = (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS)
 
 #: Dimensions every variant searches (shared first, for common random numbers).
 ADAPTER_SPACE: dict[str, LogUniform | Choice] = {
@@ -151,9 +156,10 @@ def adapter_study_spec(domain: str, variant: str, *, mode: str = "quick", genera
     Raises:
         KeyError: an unknown domain or variant. ValueError: a bad mode, or ACF's search unfinished.
     """
-    if domain not in TOY_DBN_DOMAINS:
-        raise KeyError(f"domain: the adapter searches run on the toy DBN domains {sorted(TOY_DBN_DOMAINS)}; "
-                       f"got {domain!r}")
+    if domain not in SEARCH_DOMAINS:
+        raise KeyError(f"domain: the adapter searches run on {list(SEARCH_DOMAINS)}; got {domain!r}")
+    if domain in TABLE_4_3_DOMAINS and generator != "current":
+        raise ValueError(f"generator: {domain!r} has one generator, 'current'; got {generator!r}")
     adapter_space(variant)  # checks the variant
     mode = check_mode(mode)
     pick = _acf_pick(domain, mode, generator, directory)
@@ -171,8 +177,17 @@ def adapter_study_spec(domain: str, variant: str, *, mode: str = "quick", genera
 
 
 def adapter_study_name(domain: str, variant: str, mode: str = "quick", generator: str = "reference") -> str:
-    """``ch4_<domain>_<variant>_<generator>_<mode>``, e.g. ``ch4_dbn_diagonal_nash_at_reference_quick``."""
-    return f"{chapter_of(domain)}_{domain}_{variant}_{generator}_{mode}"
+    """``ch4_<domain>_<variant>_<generator>_<mode>``, e.g. ``ch4_dbn_diagonal_nash_at_reference_quick``
+    (no ``_<generator>`` on the current one: ``ch4_taxi_nash_at_quick``)."""
+    return f"ch4_{domain}_{variant}" + ("" if generator == "current" else f"_{generator}") + f"_{mode}"
+
+
+def default_generator(domain: str) -> str:
+    """The generator of ``domain``'s Chapter 4 tables: the reference one on the toy domains
+    (:data:`~actlib.experiments.nash.TABLE_4_1_GENERATOR`), the only one on Taxi and DoorKey."""
+    from actlib.experiments.nash import TABLE_4_1_GENERATOR
+
+    return TABLE_4_1_GENERATOR if domain in TOY_DBN_DOMAINS else "current"
 
 
 def adapter_journal_path(domain: str, variant: str, mode: str = "quick", generator: str = "reference",
@@ -380,19 +395,21 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: run (or resume) a domain's adapter searches, or print their summaries as JSON."""
     parser = argparse.ArgumentParser(prog="python -m actlib.experiments.nash_tuning",
                                      description=__doc__.split("\n")[0])
-    parser.add_argument("--domain", required=True, choices=sorted(TOY_DBN_DOMAINS))
+    parser.add_argument("--domain", required=True, choices=SEARCH_DOMAINS)
     parser.add_argument("--variants", default=",".join(VARIANTS),
                         help=f"variants separated by commas (default all: {','.join(VARIANTS)})")
     parser.add_argument("--trials", type=int, default=tuning.TRIALS,
                         help=f"finished trials wanted (default {tuning.TRIALS})")
     parser.add_argument("--step", type=int, default=2, help="trials each variant advances per turn (default 2)")
     parser.add_argument("--mode", default="quick", help="budget: quick or full (default quick, as the ACF search)")
-    parser.add_argument("--generator", default="reference", choices=GENERATORS,
-                        help="the toy DBN domains' generator (default reference, as Tables 4.1-4.2)")
+    parser.add_argument("--generator", default=None, choices=GENERATORS,
+                        help="the domain's generator (default: reference on the toy domains, as Tables "
+                             "4.1-4.2; current on Taxi and DoorKey)")
     parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     parser.add_argument("--directory", default=None, help="journal folder (default data/tuning)")
     parser.add_argument("--summary", action="store_true", help="print the studies' tables and exit")
     args = parser.parse_args(argv)
+    args.generator = args.generator or default_generator(args.domain)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown or not variants:

@@ -1,0 +1,179 @@
+"""Reading Chapter 4's random searches and tuned runs on the toy DBN domains: rows and verdicts.
+
+Nothing here trains. The searches are the Optuna journals of :mod:`actlib.experiments.tuning`
+(ACF and the baselines) and :mod:`actlib.experiments.nash_tuning` (the adapter variants), on the
+generator of Tables 4.1-4.2 (:data:`actlib.experiments.nash.TABLE_4_1_GENERATOR`); the tuned runs
+are the stored results of :func:`actlib.experiments.nash.tuned_table_cell`, read only when current
+(:func:`actlib.results.lookup`). Every score is the corrected diagonal d̄ of Eq. 4.32 on the
+reported evaluation set, per seed.
+
+Verdict rule (:func:`actlib.experiments.ladder_report.compare`): a method *beats* another on a
+domain when every one of its seeds is above every seed of the other, *loses* when every one is
+below, and *ties* otherwise (the seeds' ranges overlap).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from actlib.experiments import nash_tuning, tuning
+from actlib.experiments.factorization import TOY_DBN_DOMAINS
+from actlib.experiments.ladder_report import compare
+from actlib.experiments.nash import (
+    BASELINES,
+    TABLE_4_1_GENERATOR,
+    TUNED_MODE,
+    VARIANTS,
+    table_cell,
+    tuned_table_cell,
+)
+from actlib.experiments.thesis_numbers import TABLE_4_1, TABLE_4_2
+from actlib.metrics import iqm_iqr
+from actlib.results import lookup
+
+__all__ = ["METHODS", "seed_scores", "search_rows", "aggregate", "verdicts"]
+
+#: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
+METHODS = ("acf", *VARIANTS, *BASELINES)
+_KEYS = ("diag", "off_mean", "off_max")
+
+
+def _from_nash(values: dict[str, Any] | None) -> dict[str, list[dict[str, float]]]:
+    if values is None:
+        return {}
+    blocks = {"acf": values["acf"], **values["variants"]}
+    return {m: [{k: float(row["corrected"][k]) for k in _KEYS} for row in b["per_seed"]] for m, b in blocks.items()}
+
+
+def _from_baseline(values: dict[str, Any] | None) -> list[dict[str, float]] | None:
+    return None if values is None else [{k: float(row["corrected"][k]) for k in _KEYS} for row in values["per_seed"]]
+
+
+def seed_scores(domain: str, *, tuned: bool = True) -> dict[str, list[dict[str, float]]]:
+    """``{method: [{"diag", "off_mean", "off_max"} per seed]}`` of the stored, current runs of
+    ``domain``: the tuned cells (``tuned``) or the untuned ones of the full plan. ACF's rows are
+    the Nash cell's pretraining (the same seeds as its adapters)."""
+    nash = tuned_table_cell(domain) if tuned else table_cell(domain, mode="full")
+    found = _from_nash(None if nash is None else lookup(nash, "full").values)
+    for method in BASELINES:
+        cell = tuned_table_cell(domain, method) if tuned else table_cell(domain, method, mode="full")
+        rows = None if cell is None else _from_baseline(lookup(cell, "full").values)
+        if rows is not None:
+            found[method] = rows
+    return found
+
+
+def _mean(rows: list[dict[str, float]] | None, key: str = "diag") -> float | None:
+    return None if not rows else float(np.mean([r[key] for r in rows]))
+
+
+def _fmt(rows: list[dict[str, float]] | None) -> str | None:
+    if not rows:
+        return None
+    values = [r["diag"] for r in rows]
+    return f"{np.mean(values):.3f} ({min(values):.3f}–{max(values):.3f}, n = {len(values)})"
+
+
+def _search(domain: str, method: str) -> tuple[int, float | None, dict[str, Any] | None, str]:
+    """(finished trials, best validation value, the adapter pick's settings, the journal's name)."""
+    generator = TABLE_4_1_GENERATOR
+    if method in VARIANTS:
+        table = nash_tuning.adapter_summary(domain, method, mode=TUNED_MODE, generator=generator)
+        name = nash_tuning.adapter_study_name(domain, method, TUNED_MODE, generator)
+        if table is None:
+            return 0, None, None, name
+        done = [r for r in table["trials"] if r["state"] in ("COMPLETE", "PRUNED")]
+        values = [r["value"] for r in done if r["value"] is not None]
+        best = table["best"]
+        return len(done), max(values, default=None), None if best is None else best["settings"], name
+    name = tuning.study_name(method, domain, TUNED_MODE, generator)
+    done = tuning.finished_trials(method, domain, mode=TUNED_MODE, generator=generator)
+    if not done:
+        return 0, None, None, name
+    best = tuning.summary(method, domain, mode=TUNED_MODE, generator=generator)["best_validation"]
+    return done, None if best is None else best["value"], None, name
+
+
+def search_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> list[dict[str, Any]]:
+    """One row per (domain, method) with a search: trials finished, the best validation d̄, the
+    adapter's pick (variants), the tuned and untuned runs' test d̄ (mean, seed range) and the
+    thesis's."""
+    rows = []
+    for domain in domains:
+        tuned, untuned = seed_scores(domain), seed_scores(domain, tuned=False)
+        for method in METHODS:
+            done, best, settings, name = _search(domain, method)
+            if not done:
+                continue
+            rows.append({
+                "domain": domain.removeprefix("dbn_"), "method": method,
+                "trials": f"{min(done, tuning.TRIALS)}/{tuning.TRIALS}",
+                "best validation d̄": None if best is None else round(best, 3),
+                "pick": "" if settings is None else ", ".join(
+                    f"{k.removeprefix('adapter_')}={v:.3g}" if isinstance(v, float) else f"{k.removeprefix('adapter_')}={v}"
+                    for k, v in sorted(settings.items())),
+                "tuned: test d̄": _fmt(tuned.get(method)) or ("search not finished" if done < tuning.TRIALS
+                                                              else "not yet run"),
+                "untuned: test d̄": _fmt(untuned.get(method)) or "not stored",
+                "thesis d̄": TABLE_4_2[method][domain]["diag"][0],
+                "source": f"data/tuning/{name}.jsonl",
+            })
+    return rows
+
+
+def aggregate(method: str, *, tuned: bool = True,
+              scores: dict[str, dict[str, list[dict[str, float]]]] | None = None) -> dict[str, tuple[float, float]] | None:
+    """Table 4.1's row of ``method``: the IQM and IQR over the five domains of its per-domain mean
+    d̄, ō and o_max; None unless all five are stored. ``scores``: :func:`seed_scores` per domain,
+    when the caller has them."""
+    scores = scores or {d: seed_scores(d, tuned=tuned) for d in TOY_DBN_DOMAINS}
+    if not all(method in scores[d] for d in TOY_DBN_DOMAINS):
+        return None
+    return {k: iqm_iqr(np.array([_mean(scores[d][method], k) for d in TOY_DBN_DOMAINS])) for k in _KEYS}
+
+
+def _pairs(scores, a: str, b: str) -> dict[str, str]:
+    """``{domain: "beats"/"loses"/"ties"}`` of ``a`` against ``b`` where both are stored."""
+    return {d: compare([r["diag"] for r in s[a]], [r["diag"] for r in s[b]])
+            for d, s in scores.items() if a in s and b in s}
+
+
+def _count(results: dict[str, str], word: str) -> int:
+    return sum(v == word for v in results.values())
+
+
+def verdicts(*, tuned: bool = True) -> dict[str, str]:
+    """Glue-ready sentences on the tuned (or untuned) runs: ``"iqm"`` (ACF and Nash-ACF A+T
+    against the thesis's Table 4.1), ``"at_vs_acf"`` (A+T against its own pretraining, per domain),
+    ``"nash_vs_ws"`` (Nash product against weighted sum, A+T), ``"a_vs_t"`` (action only against
+    temporal only), ``"ranking"`` (every method with five domains, by IQM). Each says what is
+    missing when its runs are not stored."""
+    scores = {d: seed_scores(d, tuned=tuned) for d in TOY_DBN_DOMAINS}
+    kind = "tuned" if tuned else "untuned"
+    out: dict[str, str] = {}
+    parts = []
+    for method, label in (("acf", "ACF"), ("nash_at", "Nash-ACF A+T")):
+        row = aggregate(method, scores=scores)
+        thesis = TABLE_4_1[method]["diag"][0]
+        parts.append(f"{label} {row['diag'][0]:.3f} (thesis {thesis:.3f})" if row else
+                     f"{label}: not all five {kind} cells stored (thesis {thesis:.3f})")
+    out["iqm"] = f"IQM of the {kind} d̄ over the five domains: " + "; ".join(parts)
+    for key, (a, b, label_a, label_b) in {"at_vs_acf": ("nash_at", "acf", "Nash-ACF A+T", "its ACF pretraining"),
+                                          "nash_vs_ws": ("nash_at", "ws_at", "the Nash product (A+T)",
+                                                         "the weighted sum (A+T)"),
+                                          "a_vs_t": ("nash_a", "nash_t", "Nash-ACF A", "Nash-ACF T")}.items():
+        pairs = _pairs(scores, a, b)
+        if not pairs:
+            out[key] = f"no domain has {kind} runs of both {label_a} and {label_b} stored yet"
+            continue
+        higher = sum(_mean(scores[d][a]) > _mean(scores[d][b]) for d in pairs)
+        out[key] = (f"{label_a} has the higher mean {kind} d̄ than {label_b} on {higher} of {len(pairs)} domains; "
+                    f"with every seed above every seed of the other it beats it on {_count(pairs, 'beats')}, "
+                    f"loses on {_count(pairs, 'loses')} and ties on {_count(pairs, 'ties')}")
+    ranked = {m: row["diag"][0] for m in METHODS if (row := aggregate(m, scores=scores)) is not None}
+    out["ranking"] = "; ".join(f"{m} {v:.3f}" for m, v in sorted(ranked.items(), key=lambda kv: -kv[1])) or (
+        f"no method has all five {kind} cells stored yet")
+    return out

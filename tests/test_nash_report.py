@@ -1,0 +1,56 @@
+"""Chapter 4's report of the tuned and untuned toy-domain runs (actlib.experiments.nash_report)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from actlib.experiments import nash_report
+from actlib.experiments.factorization import TOY_DBN_DOMAINS
+from actlib.experiments.nash import table_cell
+from actlib.metrics import iqm_iqr
+from actlib.results import lookup
+
+
+def _hand_scores(diags):
+    """Scores of two methods with the given per-domain seed diags (off-diagonals 0)."""
+    return {d: {m: [{"diag": v, "off_mean": 0.0, "off_max": 0.0} for v in values[i]] for m, values in diags.items()}
+            for i, d in enumerate(TOY_DBN_DOMAINS)}
+
+
+def test_aggregate_is_the_iqm_of_the_per_domain_means_and_needs_all_five():
+    rng = np.random.default_rng(0)
+    diags = {"acf": rng.uniform(size=(5, 3)).tolist(), "nash_at": rng.uniform(size=(5, 3)).tolist()}
+    scores = _hand_scores(diags)
+    row = nash_report.aggregate("acf", scores=scores)
+    expected = iqm_iqr(np.array([np.mean(v) for v in diags["acf"]]))
+    np.testing.assert_allclose(row["diag"], expected)
+    assert row["off_max"][0] == 0.0
+    del scores[next(iter(TOY_DBN_DOMAINS))]["acf"]
+    assert nash_report.aggregate("acf", scores=scores) is None
+
+
+def test_pairs_follow_the_seed_range_rule():
+    diags = {"a": [[0.9, 0.8, 0.85]] * 5, "b": [[0.5, 0.6, 0.55]] * 4 + [[0.7, 0.95, 0.8]]}
+    pairs = nash_report._pairs(_hand_scores(diags), "a", "b")
+    assert list(pairs.values()) == ["beats"] * 4 + ["ties"]
+
+
+@pytest.mark.parametrize("domain", TOY_DBN_DOMAINS)
+def test_untuned_seed_scores_are_the_stored_corrected_scores(domain):
+    scores = nash_report.seed_scores(domain, tuned=False)
+    stored = lookup(table_cell(domain, mode="full"), "full").values
+    if stored is None:
+        pytest.skip(f"no current stored full Nash cell of {domain}")
+    expected = [row["corrected"]["diag"] for row in stored["acf"]["per_seed"]]
+    assert [r["diag"] for r in scores["acf"]] == pytest.approx(expected)
+    gcl = lookup(table_cell(domain, "gcl", mode="full"), "full").values
+    if gcl is not None:
+        assert [r["diag"] for r in scores["gcl"]] == pytest.approx([r["corrected"]["diag"] for r in gcl["per_seed"]])
+
+
+def test_verdicts_say_what_is_missing_and_every_key_is_a_sentence():
+    out = nash_report.verdicts(tuned=False)
+    assert set(out) == {"iqm", "at_vs_acf", "nash_vs_ws", "a_vs_t", "ranking"}
+    assert all(isinstance(v, str) and v for v in out.values())
+    assert "thesis 0.840" in out["iqm"]
