@@ -137,3 +137,22 @@ def test_table_4_3_s_tuned_cell_waits_for_its_adapter_search(tmp_path):
         nash.tuned_table_cell("taxi", "gcl")
     with pytest.raises(KeyError, match="domain"):
         nash.tuned_table_cell("grid2d")
+
+
+def test_a_diverging_adapter_is_pruned_not_retried_forever(searched, monkeypatch, tmp_path):
+    import shutil
+
+    from actlib.train import TrainingDivergedError
+
+    monkeypatch.setattr(tuning, "TRIALS", 2)
+    for name in ("acf",):
+        shutil.copy(tuning.journal_path(name, DOMAIN, directory=searched, generator="reference"), tmp_path)
+
+    def diverge(*args, **kwargs):
+        raise TrainingDivergedError("loss became nan at step 3 (seed 0)", None)
+
+    monkeypatch.setattr(nash_tuning, "train_adapter", diverge)
+    nash_tuning.run_adapter_study(DOMAIN, "nash_t", 2, directory=tmp_path, progress=False, **TINY_ADAPTER)
+    rows = nash_tuning.adapter_summary(DOMAIN, "nash_t", directory=tmp_path)["trials"]
+    assert [r["state"] for r in rows] == ["PRUNED", "PRUNED"]
+    assert nash_tuning.adapter_summary(DOMAIN, "nash_t", directory=tmp_path)["best"] is None

@@ -34,7 +34,7 @@ from actlib.experiments.thesis_numbers import TABLE_4_1, TABLE_4_2
 from actlib.metrics import iqm_iqr
 from actlib.results import lookup
 
-__all__ = ["METHODS", "seed_scores", "search_rows", "aggregate", "verdicts"]
+__all__ = ["METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect"]
 
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
@@ -177,3 +177,24 @@ def verdicts(*, tuned: bool = True) -> dict[str, str]:
     out["ranking"] = "; ".join(f"{m} {v:.3f}" for m, v in sorted(ranked.items(), key=lambda kv: -kv[1])) or (
         f"no method has all five {kind} cells stored yet")
     return out
+
+
+def adapter_effect(values: dict[str, Any], variant: str = "nash_at") -> str:
+    """A sentence on what ``variant``'s adapter does to its own ACF pretraining in one stored Nash
+    cell's ``values``, seed by seed (the seeds are paired: each adapter starts from its seed's
+    ACF): on how many seeds it lowers the worst leak o_max and raises d̄, with the means."""
+    before = values["acf"]["per_seed"]
+    after = values["variants"][variant]["per_seed"]
+    if [r["seed"] for r in before] != [r["seed"] for r in after]:
+        raise ValueError("the ACF and adapter rows must hold the same seeds in the same order")
+    n = len(before)
+
+    def column(rows, key):
+        return np.array([r["corrected"][key] for r in rows])
+
+    parts = []
+    for key, label, better in (("off_max", "the worst leak o_max", np.less), ("diag", "d̄", np.greater)):
+        b, a = column(before, key), column(after, key)
+        verb = "lowers" if key == "off_max" else "raises"
+        parts.append(f"{verb} {label} on {int(better(a, b).sum())} of {n} seeds (mean {b.mean():.3f} → {a.mean():.3f})")
+    return "the adapter " + " and ".join(parts)

@@ -230,20 +230,27 @@ class AdapterSearchData:
 
 
 def _objective(trial, spec: AdapterStudySpec, shared: AdapterSearchData) -> float:
+    """Train and score one sampled adapter; a diverging one is pruned (``diverged`` recorded)."""
     import optuna
+
+    from actlib.train import TrainingDivergedError
 
     start, start_cpu = time.perf_counter(), time.process_time()
     settings = {name: dim.decode(dim.suggest(trial, name)) for name, dim in adapter_space(spec.variant).items()}
     full = {"factor_disagreement": "K", "action_weight": 1.0, **settings}
-    method, result = train_adapter(spec.variant, shared.signals, n_factors=shared.n_factors,
-                                   n_actions=shared.n_actions, steps=spec.adapter_steps,
-                                   batch_size=spec.adapter_batch_size, hidden=spec.adapter_hidden,
-                                   seed=TUNING_SEED, **full)
-    losses = np.asarray(result.losses).reshape(-1)
     record = {"settings": full, "steps": spec.adapter_steps, "final_objective": None,
               "validation_before": shared.before}
-    diverged = not np.isfinite(losses).all()
+    try:
+        method, result = train_adapter(spec.variant, shared.signals, n_factors=shared.n_factors,
+                                       n_actions=shared.n_actions, steps=spec.adapter_steps,
+                                       batch_size=spec.adapter_batch_size, hidden=spec.adapter_hidden,
+                                       seed=TUNING_SEED, **full)
+    except TrainingDivergedError:  # fit stops at the first NaN/Inf objective
+        diverged = True
+    else:
+        diverged = not np.isfinite(np.asarray(result.losses)).all()
     if not diverged:
+        losses = np.asarray(result.losses).reshape(-1)
         record["final_objective"] = float(-np.mean(losses[-100:]))
         scores = shared.data.score(np.asarray(method.adapt(result.params, shared.validation_latents)))
         record["validation"] = scores
