@@ -39,7 +39,7 @@ from actlib.experiments.factorization import (
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["VARIANTS", "ADAPTER_FIELDS", "NashCell", "train_adapter", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
-           "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "table_cell", "tuned_table_cell", "runs", "PLAN"]
+           "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "TUNED_VARIANTS", "table_cell", "tuned_table_cell", "runs", "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -333,6 +333,10 @@ def table_cell(domain: str, method: str = "nash", *, mode: Mode | None = None) -
 TUNED_SEEDS = (0, 1, 2, 3, 4)
 #: Budget of the searches, and so of the tuned runs (as Chapter 3's).
 TUNED_MODE = "quick"
+#: Adapter variants of the tuned toy-domain Nash cells: the A+T product (Table 4.1's Nash-ACF),
+#: the weighted sum it is compared with, and the two player sets alone. Each has its own search of
+#: the same size; the weighted sums of one player set (``ws_a``, ``ws_t``) are not tuned yet.
+TUNED_VARIANTS = ("nash_at", "ws_at", "nash_a", "nash_t")
 
 
 def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
@@ -354,7 +358,8 @@ def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
         raise KeyError(f"domain: tuned Chapter 4 cells exist on {[*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS]}; "
                        f"got {domain!r}")
     if method == "nash":
-        return tuned_nash_cell(domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+        return tuned_nash_cell(domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR,
+                               variants=TUNED_VARIANTS)
     if method not in BASELINES:
         raise ValueError(f"method: one of 'nash', {', '.join(map(repr, BASELINES))}; got {method!r}")
     return tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
