@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from actlib.experiments import nash_report
+from actlib.experiments import nash, nash_report
 from actlib.experiments.factorization import TOY_DBN_DOMAINS
 from actlib.experiments.nash import table_cell
 from actlib.metrics import iqm_iqr
@@ -54,3 +54,21 @@ def test_verdicts_say_what_is_missing_and_every_key_is_a_sentence():
     assert set(out) == {"iqm", "at_vs_acf", "nash_vs_ws", "a_vs_t", "ranking"}
     assert all(isinstance(v, str) and v for v in out.values())
     assert "thesis 0.840" in out["iqm"]
+
+
+def test_budget_matched_pairs_the_same_seed_and_budget():
+    rows, sentence = nash_report.budget_matched()
+    for row in rows:
+        assert row["method"] in nash_report.MATCHED_METHODS
+        assert 0.0 <= row["untuned (defaults), seed 0"] <= 1.0 and 0.0 <= row["tuned (pick), seed 0"] <= 1.0
+    if rows:
+        assert f"of {len(rows)} (domain, method) pairs" in sentence
+    else:
+        assert "no domain" in sentence
+    # the untuned side is the diagnosis cell: the searches' budget exactly
+    from actlib.experiments.toy_dbn_diagnosis import diagnosis_cell
+    from actlib.experiments.tuning import study_spec
+
+    cell, spec = diagnosis_cell("dbn_diagonal", "reference"), study_spec("acf", "dbn_diagonal", generator="reference")
+    assert (cell.pretrain.steps, cell.pretrain.n_train, cell.pretrain.seeds) == (spec.steps, spec.n_train, (0,))
+    assert cell.adapter_steps == nash.make_nash_cell("dbn_diagonal", mode="quick").adapter_steps

@@ -34,7 +34,8 @@ from actlib.experiments.thesis_numbers import TABLE_4_1, TABLE_4_2
 from actlib.metrics import iqm_iqr
 from actlib.results import lookup
 
-__all__ = ["METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect"]
+__all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
+           "budget_matched"]
 
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
@@ -45,15 +46,17 @@ def _from_nash(values: dict[str, Any] | None) -> dict[str, list[dict[str, float]
     if values is None:
         return {}
     blocks = {"acf": values["acf"], **values["variants"]}
-    return {m: [{k: float(row["corrected"][k]) for k in _KEYS} for row in b["per_seed"]] for m, b in blocks.items()}
+    return {m: [{"seed": int(row["seed"]), **{k: float(row["corrected"][k]) for k in _KEYS}} for row in b["per_seed"]]
+            for m, b in blocks.items()}
 
 
 def _from_baseline(values: dict[str, Any] | None) -> list[dict[str, float]] | None:
-    return None if values is None else [{k: float(row["corrected"][k]) for k in _KEYS} for row in values["per_seed"]]
+    return None if values is None else [{"seed": int(row["seed"]), **{k: float(row["corrected"][k]) for k in _KEYS}}
+                                        for row in values["per_seed"]]
 
 
 def seed_scores(domain: str, *, tuned: bool = True) -> dict[str, list[dict[str, float]]]:
-    """``{method: [{"diag", "off_mean", "off_max"} per seed]}`` of the stored, current runs of
+    """``{method: [{"seed", "diag", "off_mean", "off_max"} per seed]}`` of the stored, current runs of
     ``domain``: the tuned cells (``tuned``) or the untuned ones of the full plan. ACF's rows are
     the Nash cell's pretraining (the same seeds as its adapters)."""
     nash = tuned_table_cell(domain) if tuned else table_cell(domain, mode="full")
@@ -198,3 +201,47 @@ def adapter_effect(values: dict[str, Any], variant: str = "nash_at") -> str:
         verb = "lowers" if key == "off_max" else "raises"
         parts.append(f"{verb} {label} on {int(better(a, b).sum())} of {n} seeds (mean {b.mean():.3f} → {a.mean():.3f})")
     return "the adapter " + " and ".join(parts)
+
+
+#: Methods of the untuned runs at the searches' own budget: Chapter 4's diagnosis cells on the
+#: reference generator (:func:`actlib.experiments.toy_dbn_diagnosis.diagnosis_cell`, seed 0).
+MATCHED_METHODS = ("acf", "nash_at", "ws_at")
+
+
+def _diagnosis_seed0(domain: str) -> dict[str, float]:
+    """Seed 0's corrected test d̄ of the untuned diagnosis cell of ``domain`` (the searches'
+    budget), per method of :data:`MATCHED_METHODS`; {} when it is not stored with its current config."""
+    from actlib.experiments.toy_dbn_diagnosis import diagnosis_cell, result_name
+    from actlib.results import load_result
+
+    cell = diagnosis_cell(domain, TABLE_4_1_GENERATOR)
+    try:
+        record = load_result(result_name(domain, TABLE_4_1_GENERATOR))
+    except FileNotFoundError:
+        return {}
+    if record["config"].get("config_hash") != cell.config_hash:
+        return {}
+    return {m: float(rows[0]["corrected"]["diag"]) for m, rows in record["values"]["scores"].items()
+            if m in MATCHED_METHODS and rows[0]["seed"] == 0}
+
+
+def budget_matched() -> tuple[list[dict[str, Any]], str]:
+    """Tuned against untuned at the same budget, seed and data: the rows (domain, method, untuned
+    seed-0 test d̄ at the searches' budget, tuned seed-0 test d̄) and a sentence counting where the
+    search's pick scores higher. Only the settings differ between the two numbers of a row."""
+    rows = []
+    for domain in TOY_DBN_DOMAINS:
+        untuned = _diagnosis_seed0(domain)
+        tuned = seed_scores(domain)
+        for method in MATCHED_METHODS:
+            mine = next((r["diag"] for r in tuned.get(method, []) if r["seed"] == 0), None)
+            if method in untuned and mine is not None:
+                rows.append({"domain": domain.removeprefix("dbn_"), "method": method,
+                             "untuned (defaults), seed 0": untuned[method], "tuned (pick), seed 0": mine})
+    if not rows:
+        return rows, "no domain has both a tuned run and the untuned run at the searches' budget stored yet"
+    higher = sum(r["tuned (pick), seed 0"] > r["untuned (defaults), seed 0"] for r in rows)
+    gap = float(np.mean([r["tuned (pick), seed 0"] - r["untuned (defaults), seed 0"] for r in rows]))
+    return rows, (f"at the searches' budget, with the same seed and data, the search's pick scores a higher test d̄ "
+                  f"than the default settings in {higher} of {len(rows)} (domain, method) pairs (mean difference "
+                  f"{gap:+.3f})")
