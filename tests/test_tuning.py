@@ -375,3 +375,21 @@ def test_a_study_on_the_reference_generator_is_its_own_and_trains_on_its_data(tm
     assert tuning.summary("markov", domain, directory=tmp_path, generator="reference")["study"] == path.stem
     with pytest.raises(ValueError, match="toy DBN domains only"):
         tuning.study_spec("markov", "grid2d", generator="reference")
+
+
+def test_the_defaults_trial_trains_the_untuned_settings_at_the_search_budget(monkeypatch):
+    run = tuning.DefaultsTrial("markov", "dbn_diagonal", generator="reference")
+    assert run.name == "ch4_dbn_diagonal_markov_reference_quick_defaults" and run.seeds == (tuning.TUNING_SEED,)
+    spec = run.spec
+    cell = tuning._trial_cell(spec, {})
+    untuned = make_cell("dbn_diagonal", "markov", mode="quick", generator="reference")
+    assert (cell.learning_rate, cell.batch_size, cell.method_config) == (
+        untuned.learning_rate, untuned.batch_size, untuned.method_config)
+    assert (cell.steps, cell.n_train, cell.seeds) == (spec.steps, spec.n_train, (tuning.TUNING_SEED,))
+    assert run.as_config()["spec"] == spec.attrs()
+    assert run.config_hash != tuning.DefaultsTrial("markov", "dbn_diagonal").config_hash  # the generator counts
+    tiny = tuning.study_spec("markov", "dbn_diagonal", generator="reference", steps=20, n_train=256, n_eval=128)
+    monkeypatch.setattr(tuning.DefaultsTrial, "spec", property(lambda self: tiny))
+    values = run.execute(progress=False)
+    assert values["diverged"] is False and 0.0 <= values["validation"]["value"] <= 1.0
+    json.dumps(values)

@@ -368,8 +368,9 @@ def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
     """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
     six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
-    the A+T adapter only. In full mode also the tuned cells of every (method, toy domain) whose
-    searches have finished (:func:`tuned_table_cell`)."""
+    the A+T adapter only. In full mode also, on the toy domains, every searched method's defaults
+    scored as a trial of its search (:class:`actlib.experiments.tuning.DefaultsTrial`), and the
+    tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -378,6 +379,11 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     out += [table_cell(domain, method, mode=mode) for domain in chosen if domain in TOY_DBN_DOMAINS
             for method in wanted if method != "nash"]
     if check_mode(mode) == "full":
+        from actlib.experiments.tuning import DefaultsTrial
+
+        searched = [("acf" if method == "nash" else method) for method in wanted]
+        out += [DefaultsTrial(method, domain, generator=TABLE_4_1_GENERATOR) for domain in chosen
+                if domain in TOY_DBN_DOMAINS for method in searched]
         tuned = (tuned_table_cell(domain, method) for domain in chosen for method in wanted
                  if domain in TOY_DBN_DOMAINS or method == "nash")
         out += [cell for cell in tuned if cell is not None]

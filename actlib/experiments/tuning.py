@@ -98,11 +98,12 @@ from actlib.experiments.factorization import (
     n_factors,
     score_latents,
 )
+from actlib.experiments.protocol import Run
 
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
+           "TRIALS", "finished_trials", "tuned_cell", "DefaultsTrial", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
            "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
@@ -662,6 +663,54 @@ def run_in_turn(methods: list[str] | tuple[str, ...], domain: str, trials: int, 
     for target in [*range(step, trials, step), trials]:
         paths = [run_study(method, domain, target, **kwargs) for method in methods]
     return paths
+
+
+@dataclasses.dataclass(frozen=True)
+class DefaultsTrial(Run):
+    """The method's default settings trained and scored exactly as one trial of its search (a :class:`Run`).
+
+    What the search would have scored had it drawn the defaults (the ``make_cell`` settings of the
+    untuned cells, every λ = 1): training seed :data:`TUNING_SEED`, the study's budget and
+    training data, the **validation** data. A pick below this score means the search's random
+    draws found nothing as good as the defaults. Named ``<study>_defaults``
+    (e.g. ``ch4_dbn_diagonal_acf_reference_quick_defaults``).
+    """
+
+    method: str
+    domain: str
+    mode: str = "quick"
+    generator: str = "current"
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return (TUNING_SEED,)
+
+    @property
+    def spec(self) -> StudySpec:
+        return study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
+
+    @property
+    def name(self) -> str:
+        return f"{study_name(self.method, self.domain, self.mode, self.generator)}_defaults"
+
+    def as_config(self) -> dict[str, Any]:
+        cell = _trial_cell(self.spec, {})
+        return {"spec": self.spec.attrs(), "cell": {**cell.as_config(), "config_hash": cell.config_hash}}
+
+    @property
+    def budget(self) -> str:
+        return f"1 seed, {self.spec.steps} steps (the search's trial budget)"
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Train the defaults as a trial and score the validation set: ``{"validation", "final_loss", "timing_s"}``."""
+        start = time.perf_counter()
+        spec = self.spec
+        data = StudyData(spec)
+        trainer = cell_trainer(_trial_cell(spec, {}), data)
+        finite = trainer.advance(spec.steps, math.gcd(*spec.report_steps, spec.steps))
+        scores = data.score(trainer.encode(data.validation.obs)) if finite else None
+        return {"validation": scores, "diverged": not finite, "final_loss": _finite(trainer.final_loss()[0]),
+                "timing_s": {"total": time.perf_counter() - start}}
 
 
 # ---------------------------------------------------------------------------------------------
