@@ -72,3 +72,12 @@ def test_budget_matched_pairs_the_same_seed_and_budget():
     cell, spec = diagnosis_cell("dbn_diagonal", "reference"), study_spec("acf", "dbn_diagonal", generator="reference")
     assert (cell.pretrain.steps, cell.pretrain.n_train, cell.pretrain.seeds) == (spec.steps, spec.n_train, (0,))
     assert cell.adapter_steps == nash.make_nash_cell("dbn_diagonal", mode="quick").adapter_steps
+
+
+def test_defaults_against_picks_counts_only_finished_searches_with_scored_defaults(monkeypatch):
+    monkeypatch.setattr(nash_report, "_defaults_validation", lambda domain, method: 0.5)
+    monkeypatch.setattr(nash_report, "_search", lambda domain, method: (16, 0.4 if method == "acf" else 0.6, None, ""))
+    sentence = nash_report.defaults_against_picks()
+    assert "on 5 of 25 finished searches (acf on 5)" in sentence
+    monkeypatch.setattr(nash_report, "_search", lambda domain, method: (3, 0.4, None, ""))  # unfinished
+    assert nash_report.defaults_against_picks().startswith("no finished search")

@@ -35,7 +35,7 @@ from actlib.metrics import iqm_iqr
 from actlib.results import lookup
 
 __all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
-           "budget_matched"]
+           "budget_matched", "defaults_against_picks"]
 
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
@@ -100,9 +100,40 @@ def _search(domain: str, method: str) -> tuple[int, float | None, dict[str, Any]
     return done, None if best is None else best["value"], None, name
 
 
+def _defaults_validation(domain: str, method: str) -> float | None:
+    """The validation d̄ of ``method``'s default settings trained as a trial of its search
+    (:class:`actlib.experiments.tuning.DefaultsTrial`), when stored and current; None otherwise
+    (and for the adapter variants, whose defaults are not scored on their own)."""
+    if method in VARIANTS:
+        return None
+    values = lookup(tuning.DefaultsTrial(method, domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR), "full").values
+    return None if values is None or values["validation"] is None else float(values["validation"]["value"])
+
+
+def defaults_against_picks(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> str:
+    """A sentence: on how many studies the search's best validation d̄ falls below its method's
+    defaults scored the same way, and for which methods."""
+    below: dict[str, int] = {}
+    n = 0
+    for domain in domains:
+        for method in ("acf", *BASELINES):
+            defaults = _defaults_validation(domain, method)
+            done, best, _, _ = _search(domain, method)
+            if defaults is None or best is None or done < tuning.TRIALS:
+                continue
+            n += 1
+            if best < defaults:
+                below[method] = below.get(method, 0) + 1
+    if not n:
+        return "no finished search has its defaults scored yet"
+    detail = ", ".join(f"{m} on {k}" for m, k in below.items()) or "none"
+    return (f"the search's best validation d̄ falls below the default settings' (trained as one more trial) on "
+            f"{sum(below.values())} of {n} finished searches ({detail})")
+
+
 def search_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> list[dict[str, Any]]:
     """One row per (domain, method) with a search: trials finished, the best validation d̄, the
-    adapter's pick (variants), the tuned and untuned runs' test d̄ (mean, seed range) and the
+    defaults' validation d̄ scored as a trial (:func:`_defaults_validation`), the adapter's pick (variants), the tuned and untuned runs' test d̄ (mean, seed range) and the
     thesis's."""
     rows = []
     for domain in domains:
@@ -111,10 +142,12 @@ def search_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> list[dict[st
             done, best, settings, name = _search(domain, method)
             if not done:
                 continue
+            defaults = _defaults_validation(domain, method)
             rows.append({
                 "domain": domain.removeprefix("dbn_"), "method": method,
                 "trials": f"{min(done, tuning.TRIALS)}/{tuning.TRIALS}",
                 "best validation d̄": None if best is None else round(best, 3),
+                "defaults: validation d̄": "—" if defaults is None else round(defaults, 3),
                 "pick": "" if settings is None else ", ".join(
                     f"{k.removeprefix('adapter_')}={v:.3g}" if isinstance(v, float) else f"{k.removeprefix('adapter_')}={v}"
                     for k, v in sorted(settings.items())),
