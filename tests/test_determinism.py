@@ -288,6 +288,8 @@ def test_stored_results_record_their_seeds(name):
     assert isinstance(seeds, list) and seeds and all(isinstance(s, int) for s in seeds), seeds
     assert len(set(seeds)) == len(seeds)
     config = record["config"]
-    configured = config.get("seeds", config.get("pretrain", {}).get("seeds"))
+    # the seeds sit at the top, or in the nested cell a run wraps (a Nash cell's pretraining, a
+    # defaults trial's cell)
+    configured = config.get("seeds", config.get("pretrain", config.get("cell", {})).get("seeds"))
     assert configured is not None and list(configured) == seeds, f"config seeds {configured} != {seeds}"
     assert set(_per_seed_seeds(record["values"])) <= set(seeds)

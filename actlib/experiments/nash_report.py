@@ -270,7 +270,8 @@ def budget_matched() -> tuple[list[dict[str, Any]], str]:
             mine = next((r["diag"] for r in tuned.get(method, []) if r["seed"] == 0), None)
             if method in untuned and mine is not None:
                 rows.append({"domain": domain.removeprefix("dbn_"), "method": method,
-                             "untuned (defaults), seed 0": untuned[method], "tuned (pick), seed 0": mine})
+                             "untuned (defaults), seed 0": untuned[method], "tuned (pick), seed 0": mine,
+                             "source": "ours: the diagnosis cell (defaults) and the tuned cell, both stored"})
     if not rows:
         return rows, "no domain has both a tuned run and the untuned run at the searches' budget stored yet"
     higher = sum(r["tuned (pick), seed 0"] > r["untuned (defaults), seed 0"] for r in rows)
