@@ -323,11 +323,8 @@ def _load(domain: str, variant: str, mode: str, generator: str, directory):
     path = adapter_journal_path(domain, variant, mode, generator, directory)
     if not path.is_file() or path.stat().st_size == 0:
         return None
-    from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
-
     return optuna.load_study(study_name=adapter_study_name(domain, variant, mode, generator),
-                             storage=JournalStorage(JournalFileBackend(str(path))))
+                             storage=tuning._storage(path))
 
 
 def _first_finished(study) -> list:
