@@ -103,7 +103,7 @@ from actlib.experiments.protocol import Run
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "DefaultsTrial", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
+           "TRIALS", "finished_trials", "tuned_cell", "stored_defaults_score", "DefaultsTrial", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
            "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
@@ -766,14 +766,18 @@ def finished_trials(method: str, domain: str, *, mode: str = "quick", directory:
 
 
 def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
-               directory: str | Path | None = None, generator: str = "current") -> FactorizationCell | None:
+               directory: str | Path | None = None, generator: str = "current",
+               defaults: float | None = None) -> FactorizationCell | None:
     """The cell that trains the search's pick on the reported data, or None before the search ends.
 
     The pick is the complete trial with the best validation score (:func:`best_config`) among the
     first :data:`TRIALS` finished ones once that many have finished, so the cell cannot change
-    while a search goes on. It is trained at the search's own budget (``mode``) with ``seeds`` and
-    scored on the evaluation set of the untuned cells (``data_seed + 1``), never on the
-    validation set it was picked on; it is named ``<domain>_<method>_tuned`` and records the
+    while a search goes on. ``defaults``: the validation score of the method's defaults trained
+    as one more trial of the search (:func:`stored_defaults_score`); when it is above the
+    search's best, the pick is the defaults (the random draws found nothing as good). None: the
+    search's trials alone. The cell is trained at the search's own budget (``mode``) with
+    ``seeds`` and scored on the evaluation set of the untuned cells (``data_seed + 1``), never on
+    the validation set it was picked on; it is named ``<domain>_<method>_tuned`` and records the
     study's name in ``tuned``.
     """
     from optuna.trial import TrialState
@@ -789,11 +793,24 @@ def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "q
     if not complete:
         return None
     best = max(complete, key=lambda t: t.value)
+    overrides = {} if defaults is not None and defaults > best.value else config_from_params(method, best.params)
     spec = study.user_attrs["spec"]  # the search's budget: the mode's, unless a test shrank it
     return make_cell(domain, method, mode=mode, seeds=tuple(seeds), tuned=study_name(method, domain, mode, generator),
                      generator=generator,
-                     steps=spec["steps"], n_train=spec["n_train"], n_eval=spec["n_eval"],
-                     **config_from_params(method, best.params))
+                     steps=spec["steps"], n_train=spec["n_train"], n_eval=spec["n_eval"], **overrides)
+
+
+def stored_defaults_score(method: str, domain: str, *, mode: str = "quick", generator: str = "current") -> float | None:
+    """The validation score of the stored, current :class:`DefaultsTrial` of the study, for
+    :func:`tuned_cell`'s ``defaults``: ``-inf`` when the defaults diverged, None when no current
+    record is stored (the trial has not run)."""
+    from actlib.results import lookup
+
+    found = lookup(DefaultsTrial(method, domain, mode=mode, generator=generator), "full")
+    if found.values is None:
+        return None
+    scores = found.values["validation"]
+    return -math.inf if scores is None else float(scores["value"])
 
 
 def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,
