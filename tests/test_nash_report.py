@@ -61,8 +61,10 @@ def test_budget_matched_pairs_the_same_seed_and_budget():
     for row in rows:
         assert row["method"] in nash_report.MATCHED_METHODS
         assert 0.0 <= row["untuned (defaults), seed 0"] <= 1.0 and 0.0 <= row["tuned (pick), seed 0"] <= 1.0
-    if rows:
-        assert f"of {len(rows)} (domain, method) pairs" in sentence
+    searched = [row for row in rows if row["pick"] == "a search trial"]
+    assert all(row["method"] == "acf" for row in rows if row["pick"] == "the defaults")  # the adapters are always searched
+    if searched:
+        assert f"of {len(searched)} (domain, method) pairs whose pick differs" in sentence
     else:
         assert "no domain" in sentence
     # the untuned side is the diagnosis cell: the searches' budget exactly
@@ -79,5 +81,7 @@ def test_defaults_against_picks_counts_only_finished_searches_with_scored_defaul
     monkeypatch.setattr(nash_report, "_search", lambda domain, method: (16, 0.4 if method == "acf" else 0.6, None, ""))
     sentence = nash_report.defaults_against_picks()
     assert "on 5 of 25 finished searches (acf on 5)" in sentence
+    assert nash_report.picked_defaults("dbn_diagonal", "acf") and not nash_report.picked_defaults("dbn_diagonal", "gcl")
     monkeypatch.setattr(nash_report, "_search", lambda domain, method: (3, 0.4, None, ""))  # unfinished
     assert nash_report.defaults_against_picks().startswith("no finished search")
+    assert nash_report.picked_defaults("dbn_diagonal", "acf") is None

@@ -124,6 +124,27 @@ def test_variant_settings_enter_the_config_only_when_given():
                             variant_settings=(("ws_at", (("action_weight", 2.0),)),))
 
 
+@pytest.mark.parametrize("domain, defaults_win", [("dbn_diagonal", True), ("dbn_dense_dag", False)])
+def test_chapter_4_s_pick_is_the_better_of_the_search_and_the_defaults_trial(domain, defaults_win, monkeypatch):
+    # committed journals and defaults trials: on diagonal ACF's defaults (validation d̄ 0.894) beat
+    # the 16 random trials' best (0.785); on dense_dag the search wins (0.767 against 0.647)
+    monkeypatch.setattr(tuning, "TRIALS", 16)  # the committed searches' size (the `searched` fixture shrinks it)
+    best = tuning.summary("acf", domain, generator="reference")["best_validation"]["value"]
+    defaults = tuning.stored_defaults_score("acf", domain, generator="reference")
+    assert (defaults > best) == defaults_win
+    pick = nash.searched_pick("acf", domain, (0, 1))
+    search = tuning.tuned_cell("acf", domain, (0, 1), generator="reference")
+    untuned = nash.make_nash_cell(domain, mode="quick", generator="reference").pretrain
+    assert (pick == search) != defaults_win
+    assert (dict(pick.method_config) == dict(untuned.method_config)) == defaults_win
+
+
+def test_a_search_in_another_folder_is_picked_on_its_trials_alone(searched, monkeypatch):
+    monkeypatch.setattr(tuning, "TRIALS", 2)
+    assert nash.searched_pick("acf", DOMAIN, (0,), directory=searched) == tuning.tuned_cell(
+        "acf", DOMAIN, (0,), generator="reference", directory=searched)
+
+
 def test_table_4_3_s_tuned_cell_waits_for_its_adapter_search(tmp_path):
     # Chapter 3's Taxi ACF search is finished and committed; without an adapter search no tuned
     # Table 4.3 cell exists, and a baseline has none at all.

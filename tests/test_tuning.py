@@ -299,6 +299,32 @@ def test_tuned_cell_trains_the_pick_of_a_finished_search_with_the_reported_seeds
     assert tuning.finished_trials(METHOD, "taxi", directory=reference) == 0  # no journal
 
 
+def test_tuned_cell_trains_the_defaults_only_when_they_beat_the_search_s_best(reference, monkeypatch):
+    monkeypatch.setattr(tuning, "TRIALS", 3)
+    search = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference)
+    best = tuning.summary(METHOD, DOMAIN, directory=reference)["best_validation"]["value"]
+    below = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference, defaults=best - 0.01)
+    diverged = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference, defaults=-np.inf)
+    tie = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference, defaults=best)
+    assert below == search and diverged == search and tie == search  # the search's pick unless beaten
+    above = tuning.tuned_cell(METHOD, DOMAIN, (0, 1), directory=reference, defaults=best + 0.01)
+    defaults = make_cell(DOMAIN, METHOD, mode="quick", **TINY)
+    assert above.name == search.name and above.tuned == search.tuned and above.seeds == (0, 1)
+    assert above.learning_rate == defaults.learning_rate and above.batch_size == defaults.batch_size
+    assert dict(above.method_config) == dict(defaults.method_config)
+    assert (above.steps, above.n_train, above.n_eval) == (search.steps, search.n_train, search.n_eval)
+    assert above.config_hash != search.config_hash
+
+
+def test_stored_defaults_score_reads_the_defaults_trial_s_validation_score():
+    from actlib.results import load_result
+
+    trial = tuning.DefaultsTrial("acf", "dbn_diagonal", generator="reference")
+    stored = load_result(trial.result_name("full"))["values"]["validation"]["value"]
+    assert tuning.stored_defaults_score("acf", "dbn_diagonal", generator="reference") == stored
+    assert tuning.stored_defaults_score("acf", "dbn_diagonal", generator="current") is None  # never run
+
+
 def test_a_learning_curve_retrains_the_pick_and_scores_validation(reference, monkeypatch):
     """The curve's last checkpoint at the search's budget is the pick's own validation score."""
     from actlib.experiments import learning_curves

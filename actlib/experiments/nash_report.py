@@ -110,25 +110,35 @@ def _defaults_validation(domain: str, method: str) -> float | None:
     return None if values is None or values["validation"] is None else float(values["validation"]["value"])
 
 
+def picked_defaults(domain: str, method: str) -> bool | None:
+    """Whether the tuned cell of ``method`` (``"acf"`` or a baseline) trains its defaults, which
+    scored above every trial of its finished search on validation
+    (:func:`actlib.experiments.nash.searched_pick`); None while the search or its defaults trial is missing."""
+    defaults = _defaults_validation(domain, method)
+    done, best, _, _ = _search(domain, method)
+    if defaults is None or best is None or done < tuning.TRIALS:
+        return None
+    return defaults > best
+
+
 def defaults_against_picks(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> str:
     """A sentence: on how many studies the search's best validation d̄ falls below its method's
-    defaults scored the same way, and for which methods."""
+    defaults scored the same way (so the tuned cell trains the defaults), and for which methods."""
     below: dict[str, int] = {}
     n = 0
     for domain in domains:
         for method in ("acf", *BASELINES):
-            defaults = _defaults_validation(domain, method)
-            done, best, _, _ = _search(domain, method)
-            if defaults is None or best is None or done < tuning.TRIALS:
+            picked = picked_defaults(domain, method)
+            if picked is None:
                 continue
             n += 1
-            if best < defaults:
+            if picked:
                 below[method] = below.get(method, 0) + 1
     if not n:
         return "no finished search has its defaults scored yet"
     detail = ", ".join(f"{m} on {k}" for m, k in below.items()) or "none"
     return (f"the search's best validation d̄ falls below the default settings' (trained as one more trial) on "
-            f"{sum(below.values())} of {n} finished searches ({detail})")
+            f"{sum(below.values())} of {n} finished searches ({detail}), and those tuned cells train the defaults")
 
 
 def search_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> list[dict[str, Any]]:
@@ -143,11 +153,13 @@ def search_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> list[dict[st
             if not done:
                 continue
             defaults = _defaults_validation(domain, method)
+            picked = None if method in VARIANTS else picked_defaults(domain, method)
             rows.append({
                 "domain": domain.removeprefix("dbn_"), "method": method,
                 "trials": f"{min(done, tuning.TRIALS)}/{tuning.TRIALS}",
                 "best validation d̄": None if best is None else round(best, 3),
                 "defaults: validation d̄": "—" if defaults is None else round(defaults, 3),
+                "picked": "search" if method in VARIANTS else {True: "defaults", False: "search", None: "—"}[picked],
                 "pick": "" if settings is None else ", ".join(
                     f"{k.removeprefix('adapter_')}={v:.3g}" if isinstance(v, float) else f"{k.removeprefix('adapter_')}={v}"
                     for k, v in sorted(settings.items())),
@@ -269,13 +281,16 @@ def budget_matched() -> tuple[list[dict[str, Any]], str]:
         for method in MATCHED_METHODS:
             mine = next((r["diag"] for r in tuned.get(method, []) if r["seed"] == 0), None)
             if method in untuned and mine is not None:
+                same = method == "acf" and picked_defaults(domain, "acf")  # the pick is the defaults themselves
                 rows.append({"domain": domain.removeprefix("dbn_"), "method": method,
                              "untuned (defaults), seed 0": untuned[method], "tuned (pick), seed 0": mine,
+                             "pick": "the defaults" if same else "a search trial",
                              "source": "ours: the diagnosis cell (defaults) and the tuned cell, both stored"})
-    if not rows:
-        return rows, "no domain has both a tuned run and the untuned run at the searches' budget stored yet"
-    higher = sum(r["tuned (pick), seed 0"] > r["untuned (defaults), seed 0"] for r in rows)
-    gap = float(np.mean([r["tuned (pick), seed 0"] - r["untuned (defaults), seed 0"] for r in rows]))
-    return rows, (f"at the searches' budget, with the same seed and data, the search's pick scores a higher test d̄ "
-                  f"than the default settings in {higher} of {len(rows)} (domain, method) pairs (mean difference "
-                  f"{gap:+.3f})")
+    searched = [r for r in rows if r["pick"] == "a search trial"]
+    if not searched:
+        return rows, "no domain has both a tuned run picked from the search and the untuned run at the searches' budget stored yet"
+    higher = sum(r["tuned (pick), seed 0"] > r["untuned (defaults), seed 0"] for r in searched)
+    gap = float(np.mean([r["tuned (pick), seed 0"] - r["untuned (defaults), seed 0"] for r in searched]))
+    return rows, (f"at the searches' budget, with the same seed and data, the pick scores a higher test d̄ than the "
+                  f"default settings in {higher} of {len(searched)} (domain, method) pairs whose pick differs from "
+                  f"the defaults (mean difference {gap:+.3f})")
