@@ -207,8 +207,11 @@ def test_acf_ablations_are_named_cells_with_their_own_hash_and_match_table_3_3()
     assert set(thesis_numbers.TABLE_3_3) == {"full", *factorization.ACF_ABLATIONS}
     with pytest.raises(KeyError, match="unknown ablation"):
         factorization.make_cell("doorkey", "acf", ablation="no_everything")
-    names = [c.name for c in chapter3.runs("full", ["doorkey"], ["acf"]) if not c.tuned]  # tuned runs: test_protocol
+    runs = chapter3.runs("full", ["doorkey"], ["acf"])
+    names = [c.name for c in runs if isinstance(c, factorization.FactorizationCell) and not c.tuned]
     assert names == ["ch3_doorkey_acf", *[f"ch3_doorkey_acf_{a}" for a in factorization.ACF_ABLATIONS]]
+    # tuned runs: test_protocol; the search's defaults scored as a trial sit beside them
+    assert "ch3_doorkey_acf_quick_defaults" in [c.name for c in runs]
 
 
 def test_checkpoint_cell_stores_an_encoder_that_reloads_bit_for_bit(monkeypatch, tmp_path):
@@ -240,7 +243,8 @@ def test_checkpoint_cells_are_full_mode_only_and_selected_by_name():
     assert names == ["ch3_taxi_acf_checkpoint", "ch3_doorkey_acf_checkpoint"]
     assert all(c.seeds == (0,) for c in reproduce._cells("ch3", "full", ["taxi"], ["checkpoint"]))
     assert reproduce._cells("ch3", "quick", ["taxi"], ["checkpoint"]) == []
-    assert not any(c.checkpoint for c in reproduce._cells("ch3", "full", ["taxi"], ["acf"]))
+    assert not any(isinstance(c, factorization.FactorizationCell) and c.checkpoint
+               for c in reproduce._cells("ch3", "full", ["taxi"], ["acf"]))
 
 
 def test_dry_run_plan_tells_stored_stale_and_missing_cells_apart(monkeypatch, tmp_path, capsys):

@@ -16,6 +16,8 @@ def test_rows_read_the_committed_searches():
         assert row["trials"] == f"{tuning.TRIALS}/{tuning.TRIALS}"
         best = tuning.summary(row["method"], row["domain"])["best_validation"]["value"]
         assert row["best validation diag"] == round(best, 3)
+        defaults = tuning.stored_defaults_score(row["method"], row["domain"])
+        assert row["defaults: validation diag"] == ("not yet run" if defaults is None else round(defaults, 3))
         assert 0.0 < row["thesis diag"] <= 1.0
         assert row["trials per hour"] > 0 and 0.0 < row["steps trained"] < 1.0  # the pruner saved steps
 

@@ -12,7 +12,11 @@
   A method whose search has not finished has no tuned run, and the chapter says so;
 * in full mode, where a tuned pick's validation learning curve plateaus past the search's budget
   (:func:`actlib.experiments.learning_curves.plateau_cell`), the same five seeds trained for the
-  plateau's steps (``<domain>_<method>_tuned_plateau``).
+  plateau's steps (``<domain>_<method>_tuned_plateau``);
+* in full mode, every searched method's defaults trained and scored as one more trial of its search
+  (:class:`~actlib.experiments.tuning.DefaultsTrial`, ``<study>_defaults``): the search table
+  shows them beside the search's best. Chapter 4's picks are made against them
+  (:func:`actlib.experiments.nash.searched_pick`); Chapter 3's are not yet.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from actlib.config import check_mode
 from actlib.experiments.factorization import ACF_ABLATIONS, DOMAINS, METHODS, make_cell
 from actlib.experiments.learning_curves import plateau_cell
 from actlib.experiments.protocol import ChapterPlan, Run
-from actlib.experiments.tuning import tuned_cell
+from actlib.experiments.tuning import DefaultsTrial, finished_trials, tuned_cell
 
 __all__ = ["CHECKPOINT_DOMAINS", "TUNED_SEEDS", "TUNED_MODE", "runs", "PLAN"]
 
@@ -47,6 +51,8 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         out += [make_cell(domain, "acf", mode=mode, seeds=(0,), checkpoint=True)
                 for domain in CHECKPOINT_DOMAINS if domain in domains]
     if mode == "full":
+        out += [DefaultsTrial(method, domain, mode=TUNED_MODE) for domain in domains for method in chosen
+                if finished_trials(method, domain, mode=TUNED_MODE)]
         tuned = (tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE) for domain in domains for method in chosen)
         out += [cell for cell in tuned if cell is not None]
         longer = (plateau_cell(domain, method, TUNED_SEEDS) for domain in domains for method in chosen)

@@ -142,8 +142,12 @@ class Table:
     select: Callable[[Run], bool] | None = None
 
 
+def _is_cell(run) -> bool:
+    return type(run).__name__ == "FactorizationCell"  # not a search's defaults trial
+
+
 def _table_3_2(run) -> bool:
-    return not run.ablation and not run.checkpoint  # untuned and tuned
+    return _is_cell(run) and not run.ablation and not run.checkpoint  # untuned and tuned
 
 
 def _is_nash(run) -> bool:
@@ -159,7 +163,7 @@ TABLES: Mapping[str, Table] = {
                  "chapters/ch03_acf.md, sections 'Results panel' and 'The harder domains (Table 3.2)'",
                  select=_table_3_2),
     "3.3": Table("ch3", "ACF ablations on DoorKey", "chapters/ch03_acf.md, section 'Ablation: which losses matter (Table 3.3)'",
-                 domains=("doorkey",), methods=("acf",), select=lambda run: bool(run.ablation)),
+                 domains=("doorkey",), methods=("acf",), select=lambda run: _is_cell(run) and bool(run.ablation)),
     "3.3-3.4 (figures)": Table("ch3", "latent traversals of one stored ACF encoder per pixel domain",
                                "chapters/ch03_acf.md, section 'Latent traversals on Taxi and DoorKey (Figures 3.3–3.4)'",
                                domains=("taxi", "doorkey"), methods=("checkpoint",)),

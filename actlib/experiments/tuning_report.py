@@ -24,6 +24,7 @@ from actlib.experiments.tuning import (
     TRIALS,
     TUNING_SEED,
     finished_trials,
+    stored_defaults_score,
     study_name,
     summary,
     tuned_cell,
@@ -67,7 +68,8 @@ def _fmt(values: Sequence[float] | None) -> str | None:
 
 
 def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] = tuple(METHODS)) -> list[dict[str, Any]]:
-    """One row per (domain, method) with a search: trials finished, the best validation score, the
+    """One row per (domain, method) with a search: trials finished, the best validation score and
+    the defaults' scored as one more trial (:class:`~actlib.experiments.tuning.DefaultsTrial`), the
     search's speed (trials per hour; the share of the trials' full step budgets the pruner let
     them train),
     the tuned run's test score (mean, seed range) and the untuned quick and full cells', beside the
@@ -82,9 +84,11 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
             best, speed = table["best_validation"], table["throughput"]
             untuned = {mode: _seed_diags(lookup(make_cell(domain, method, mode=mode), mode).values)
                        for mode in ("quick", "full")}
+            defaults = stored_defaults_score(method, domain, mode=TUNED_MODE)
             rows.append({
                 "domain": domain, "method": method, "trials": f"{min(done, TRIALS)}/{TRIALS}",
                 "best validation diag": None if best is None else round(best["value"], 3),
+                "defaults: validation diag": "not yet run" if defaults is None else round(defaults, 3),
                 "trials per hour": speed["trials_per_hour"], "steps trained": speed["steps_share"],
                 "tuned: test diag": _fmt(tuned_diags(domain, method)) or ("search not finished" if done < TRIALS
                                                                           else "not yet run"),
