@@ -85,3 +85,19 @@ def test_defaults_against_picks_counts_only_finished_searches_with_scored_defaul
     monkeypatch.setattr(nash_report, "_search", lambda domain, method: (3, 0.4, None, ""))  # unfinished
     assert nash_report.defaults_against_picks().startswith("no finished search")
     assert nash_report.picked_defaults("dbn_diagonal", "acf") is None
+
+
+def test_budget_effect_compares_the_defaults_at_both_budgets_where_the_pick_is_the_defaults(monkeypatch):
+    def scores(domain, *, tuned=True):
+        values = [0.5, 0.55, 0.6] if tuned else [0.7, 0.8, 0.9]
+        return {m: [{"seed": i, "diag": v} for i, v in enumerate(values)] for m in ("acf", "gcl")}
+
+    monkeypatch.setattr(nash_report, "seed_scores", scores)
+    monkeypatch.setattr(nash_report, "picked_defaults", lambda d, m: m == "acf" and d == "dbn_diagonal")
+    rows, sentence = nash_report.budget_effect()
+    assert [(r["domain"], r["method"]) for r in rows] == [("diagonal", "acf")]  # only the defaults' picks
+    assert rows[0]["full against searches' budget"] == "beats"
+    assert rows[0]["difference of means"] == pytest.approx(0.25)
+    assert "in 1 of 1 (domain, method) pairs (mean difference +0.250; every seed above every seed of the other in 1" in sentence
+    monkeypatch.setattr(nash_report, "picked_defaults", lambda d, m: None)
+    assert nash_report.budget_effect()[1].startswith("no (domain, method)")

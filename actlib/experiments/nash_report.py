@@ -35,7 +35,7 @@ from actlib.metrics import iqm_iqr
 from actlib.results import lookup
 
 __all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
-           "budget_matched", "defaults_against_picks"]
+           "budget_matched", "budget_effect", "defaults_against_picks", "picked_defaults"]
 
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
@@ -294,3 +294,31 @@ def budget_matched() -> tuple[list[dict[str, Any]], str]:
     return rows, (f"at the searches' budget, with the same seed and data, the pick scores a higher test d̄ than the "
                   f"default settings in {higher} of {len(searched)} (domain, method) pairs whose pick differs from "
                   f"the defaults (mean difference {gap:+.3f})")
+
+
+def budget_effect(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list[dict[str, Any]], str]:
+    """The budget alone, where a search's pick is its method's defaults (:func:`picked_defaults`):
+    the tuned cell then trains the defaults at the searches' budget and the untuned full cell
+    trains the same settings with the same seeds at the full budget, so only the budget (steps
+    and training transitions) differs. Rows (domain, method, both runs' test d̄ as mean and seed
+    range, the seed-range verdict) and a sentence counting where the full budget scores higher."""
+    rows = []
+    for domain in domains:
+        quick, full = seed_scores(domain), seed_scores(domain, tuned=False)
+        for method in ("acf", *BASELINES):
+            if not picked_defaults(domain, method) or method not in quick or method not in full:
+                continue
+            a, b = [r["diag"] for r in full[method]], [r["diag"] for r in quick[method]]
+            rows.append({"domain": domain.removeprefix("dbn_"), "method": method,
+                         "searches' budget": _fmt(quick[method]), "full budget": _fmt(full[method]),
+                         "full against searches' budget": compare(a, b),
+                         "difference of means": float(np.mean(a) - np.mean(b)),
+                         "source": "ours: the tuned cell (the defaults) and the untuned full cell, both stored"})
+    if not rows:
+        return rows, "no (domain, method) whose pick is its defaults has both budgets stored yet"
+    higher = sum(r["difference of means"] > 0 for r in rows)
+    verdicts = {word: sum(r["full against searches' budget"] == word for r in rows) for word in ("beats", "ties", "loses")}
+    gap = float(np.mean([r["difference of means"] for r in rows]))
+    return rows, (f"with the same settings and seeds, the full budget gives the higher mean test d̄ in {higher} of "
+                  f"{len(rows)} (domain, method) pairs (mean difference {gap:+.3f}; every seed above every seed of the "
+                  f"other in {verdicts['beats']}, below in {verdicts['loses']}, overlapping in {verdicts['ties']})")
