@@ -313,14 +313,14 @@ def _is_temporary(path: Path) -> bool:
     return path.name.startswith(".") and path.name.endswith(".tmp")
 
 
-#: Append-only search journals (``data/tuning/*.jsonl``, :mod:`actlib.experiments.tuning`). They
-#: grow with every trial, so they are not listed in the manifest; :func:`verify_manifest` checks
-#: instead that each of their lines is a JSON object.
+#: Append-only search journals (``data/tuning/*.jsonl``, :mod:`actlib.experiments.tuning`, and
+#: the superseded ones kept in its subfolders). They grow with every trial, so they are not listed
+#: in the manifest; :func:`verify_manifest` checks instead that each of their lines is a JSON object.
 JOURNAL_DIR = "tuning"
 
 
 def _is_journal(path: Path) -> bool:
-    return path.suffix == ".jsonl" and path.parent == data_dir() / JOURNAL_DIR and not path.is_symlink()
+    return path.suffix == ".jsonl" and data_dir() / JOURNAL_DIR in path.parents and not path.is_symlink()
 
 
 def _journal_problem(path: Path) -> str | None:

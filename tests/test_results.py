@@ -84,6 +84,17 @@ def test_search_journals_are_checked_line_by_line_not_listed(data_folder):
     journal.write_text("{}\n")
     (journals / "notes.txt").write_text("a stray file in tuning/ is still reported")
     assert any("notes.txt" in p and "not in the manifest" in p for p in results.verify_manifest())
+    kept = journals / "superseded"  # journals no table reads any more are kept, and still checked
+    kept.mkdir()
+    (kept / "ch4_dbn_diagonal_nash_at_reference_quick.jsonl").write_text('{"op_code": 0}\n')
+    (journals / "notes.txt").unlink()
+    assert results.verify_manifest() == []
+    (kept / "ch4_dbn_diagonal_nash_at_reference_quick.jsonl").write_text("not json\n")
+    assert any("superseded" in p and "line 1" in p for p in results.verify_manifest())
+    outside = data_folder / "results" / "stray.jsonl"  # a .jsonl outside tuning/ is no journal
+    outside.parent.mkdir(exist_ok=True)
+    outside.write_text('{"op_code": 0}\n')
+    assert any("stray.jsonl" in p and "not in the manifest" in p for p in results.verify_manifest())
 
 
 def test_committed_data_matches_its_manifest(monkeypatch):
