@@ -101,3 +101,25 @@ def test_budget_effect_compares_the_defaults_at_both_budgets_where_the_pick_is_t
     assert "in 1 of 1 (domain, method) pairs (mean difference +0.250; every seed above every seed of the other in 1" in sentence
     monkeypatch.setattr(nash_report, "picked_defaults", lambda d, m: None)
     assert nash_report.budget_effect()[1].startswith("no (domain, method)")
+
+
+def test_factor_status_tells_a_held_a_split_and_a_lost_factor_apart():
+    held = np.eye(4) * 0.97
+    split = held.copy()
+    split[:2, :2] = [[0.6, 0.34], [0.31, 0.66]]        # two latents share two factors: a mixing
+    lost = held.copy()
+    lost[0] = [0.0, 0.06, 0.12, 0.24]                   # no latent carries factor 0
+    assert [nash_report.factor_status(m) for m in (held, split, lost)] == ["held", "split", "lost"]
+    assert nash_report.factor_status(np.eye(3)[:, :2]) == "held"  # more latents than factors
+    with pytest.raises(ValueError, match="r2_aligned"):
+        nash_report.factor_status(np.ones(4))
+
+
+@pytest.mark.parametrize("tuned", [True, False])
+def test_failure_modes_classify_every_stored_acf_seed_once(tuned):
+    rows, sentence = nash_report.failure_modes(tuned=tuned)
+    scores = {d: nash_report.seed_scores(d, tuned=tuned) for d in nash_report.TOY_DBN_DOMAINS}
+    seeds = sum(len(s["acf"]) for s in scores.values() if "acf" in s and "nash_at" in s)
+    assert sum(r["count"] for r in rows) == seeds and f"of the {seeds} " in sentence
+    for row in rows:
+        assert row["seeds improved"] <= row["count"]

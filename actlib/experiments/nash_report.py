@@ -35,7 +35,8 @@ from actlib.metrics import iqm_iqr
 from actlib.results import lookup
 
 __all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
-           "budget_matched", "budget_effect", "defaults_against_picks", "picked_defaults"]
+           "budget_matched", "budget_effect", "defaults_against_picks", "picked_defaults", "HELD_R2", "factor_status",
+           "failure_modes"]
 
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
@@ -322,3 +323,47 @@ def budget_effect(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list
     return rows, (f"with the same settings and seeds, the full budget gives the higher mean test d̄ in {higher} of "
                   f"{len(rows)} (domain, method) pairs (mean difference {gap:+.3f}; every seed above every seed of the "
                   f"other in {verdicts['beats']}, below in {verdicts['loses']}, overlapping in {verdicts['ties']})")
+
+
+#: A factor is *held* when one latent explains at least this R² of it, and *split* when no latent
+#: does but the latents together do (their R² sum): a mixing an adapter can undo. Otherwise *lost*.
+HELD_R2 = 0.8
+
+
+def factor_status(r2_aligned: np.ndarray) -> str:
+    """``"held"``, ``"split"`` or ``"lost"``: the worst status over the factors (columns) of one
+    seed's aligned R² matrix ``[K_z, K_s]`` (:data:`HELD_R2`)."""
+    r2 = np.clip(np.asarray(r2_aligned, dtype=float), 0.0, 1.0)
+    if r2.ndim != 2:
+        raise ValueError(f"r2_aligned must be a [K_z, K_s] matrix; got shape {r2.shape}")
+    best, total = r2.max(axis=0), r2.sum(axis=0)
+    if (total < HELD_R2).any():
+        return "lost"
+    return "split" if (best < HELD_R2).any() else "held"
+
+
+def failure_modes(*, tuned: bool = True, domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list[dict[str, Any]], str]:
+    """How ACF's seeds fall short, and what the A+T adapter does to each kind: every seed of the
+    stored Nash cells classified by :func:`factor_status` of ACF's aligned R² matrix, with the
+    paired change of the corrected d̄ from ACF to A+T. Rows per status and a sentence."""
+    from actlib.experiments.nash import table_cell
+
+    changes: dict[str, list[float]] = {"held": [], "split": [], "lost": []}
+    for domain in domains:
+        cell = tuned_table_cell(domain) if tuned else table_cell(domain, mode="full")
+        values = None if cell is None else lookup(cell, "full").values
+        if values is None or "nash_at" not in values["variants"]:
+            continue
+        after = {row["seed"]: row["corrected"]["diag"] for row in values["variants"]["nash_at"]["per_seed"]}
+        for row in values["acf"]["per_seed"]:
+            changes[factor_status(row["r2_aligned"])].append(after[row["seed"]] - row["corrected"]["diag"])
+    n = sum(len(v) for v in changes.values())
+    kind = "tuned" if tuned else "untuned full"
+    if not n:
+        return [], f"no {kind} Nash cell is stored yet"
+    rows = [{"ACF seeds": status, "count": len(v), "mean change of d̄ under A+T": float(np.mean(v)) if v else None,
+             "seeds improved": sum(x > 0 for x in v),
+             "source": f"ours: the {kind} Nash cells, every seed of five domains"} for status, v in changes.items()]
+    parts = [f"{len(v)} {status}" + (f" (A+T {np.mean(v):+.3f} on average, higher on {sum(x > 0 for x in v)})" if v else "")
+             for status, v in changes.items()]
+    return rows, f"of the {n} {kind} ACF seeds, " + ", ".join(parts)
