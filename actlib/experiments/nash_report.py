@@ -103,12 +103,12 @@ def _search(domain: str, method: str) -> tuple[int, float | None, dict[str, Any]
 
 def _defaults_validation(domain: str, method: str) -> float | None:
     """The validation d̄ of ``method``'s default settings trained as a trial of its search
-    (:class:`actlib.experiments.tuning.DefaultsTrial`), when stored and current; None otherwise
+    (:class:`actlib.experiments.tuning.DefaultsTrial`), when stored, current and finite; None otherwise
     (and for the adapter variants, whose defaults are not scored on their own)."""
     if method in VARIANTS:
         return None
-    values = lookup(tuning.DefaultsTrial(method, domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR), "full").values
-    return None if values is None or values["validation"] is None else float(values["validation"]["value"])
+    score = tuning.stored_defaults_score(method, domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+    return None if score is None or not np.isfinite(score) else score
 
 
 def picked_defaults(domain: str, method: str) -> bool | None:
