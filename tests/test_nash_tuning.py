@@ -132,7 +132,7 @@ def test_chapter_4_s_pick_is_the_better_of_the_search_and_the_defaults_trial(dom
     best = tuning.summary("acf", domain, generator="reference")["best_validation"]["value"]
     defaults = tuning.stored_defaults_score("acf", domain, generator="reference")
     assert (defaults > best) == defaults_win
-    pick = nash.searched_pick("acf", domain, (0, 1))
+    pick = tuning.picked_cell("acf", domain, (0, 1), generator="reference")
     search = tuning.tuned_cell("acf", domain, (0, 1), generator="reference")
     untuned = nash.make_nash_cell(domain, mode="quick", generator="reference").pretrain
     assert (pick == search) != defaults_win
@@ -141,7 +141,7 @@ def test_chapter_4_s_pick_is_the_better_of_the_search_and_the_defaults_trial(dom
 
 def test_a_search_in_another_folder_is_picked_on_its_trials_alone(searched, monkeypatch):
     monkeypatch.setattr(tuning, "TRIALS", 2)
-    assert nash.searched_pick("acf", DOMAIN, (0,), directory=searched) == tuning.tuned_cell(
+    assert tuning.picked_cell("acf", DOMAIN, (0,), generator="reference", directory=searched) == tuning.tuned_cell(
         "acf", DOMAIN, (0,), generator="reference", directory=searched)
 
 

@@ -7,7 +7,8 @@
   (method name ``checkpoint``, Figs. 3.3-3.4);
 * in full mode, the *tuned* runs: for every (domain, method) whose random search
   (:mod:`actlib.experiments.tuning`, quick budget) has finished its
-  :data:`~actlib.experiments.tuning.TRIALS` trials, the pick trained with the thesis's five seeds at
+  :data:`~actlib.experiments.tuning.TRIALS` trials, the pick (the better of the search's best and the method's defaults, on validation)
+  trained with the thesis's five seeds at
   the search's budget and scored on the reported evaluation set (``<domain>_<method>_tuned``).
   A method whose search has not finished has no tuned run, and the chapter says so;
 * in full mode, where a tuned pick's validation learning curve plateaus past the search's budget
@@ -15,8 +16,8 @@
   plateau's steps (``<domain>_<method>_tuned_plateau``);
 * in full mode, every searched method's defaults trained and scored as one more trial of its search
   (:class:`~actlib.experiments.tuning.DefaultsTrial`, ``<study>_defaults``): the search table
-  shows them beside the search's best. Chapter 4's picks are made against them
-  (:func:`actlib.experiments.nash.searched_pick`); Chapter 3's are not yet.
+  shows them beside the search's best, and each tuned run trains the better of the two on
+  validation (:func:`actlib.experiments.tuning.picked_cell`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from actlib.config import check_mode
 from actlib.experiments.factorization import ACF_ABLATIONS, DOMAINS, METHODS, make_cell
 from actlib.experiments.learning_curves import plateau_cell
 from actlib.experiments.protocol import ChapterPlan, Run
-from actlib.experiments.tuning import DefaultsTrial, finished_trials, tuned_cell
+from actlib.experiments.tuning import DefaultsTrial, finished_trials, picked_cell
 
 __all__ = ["CHECKPOINT_DOMAINS", "TUNED_SEEDS", "TUNED_MODE", "runs", "PLAN"]
 
@@ -53,7 +54,7 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     if mode == "full":
         out += [DefaultsTrial(method, domain, mode=TUNED_MODE) for domain in domains for method in chosen
                 if finished_trials(method, domain, mode=TUNED_MODE)]
-        tuned = (tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE) for domain in domains for method in chosen)
+        tuned = (picked_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE) for domain in domains for method in chosen)
         out += [cell for cell in tuned if cell is not None]
         longer = (plateau_cell(domain, method, TUNED_SEEDS) for domain in domains for method in chosen)
         out += [cell for cell in longer if cell is not None]

@@ -285,12 +285,12 @@ def ladder(seeds: Sequence[int] = (0, 1)) -> dict[str, Rung]:
 def tuned_rung(rung: str, domain: str, variant: str, overrides: tuple[tuple[str, Any], ...],
                seeds: Sequence[int]) -> Rung | None:
     """A rung that trains Chapter 3's tuned ACF on ``domain`` (its search's pick: learning rate,
-    batch and method settings, :func:`actlib.experiments.tuning.tuned_cell`) with one change,
+    batch and method settings, :func:`actlib.experiments.tuning.picked_cell`) with one change,
     ``overrides``, at the search's budget and data; None while the search has not finished. Its
     seeds score on the same evaluation set as the stored tuned cell, so the two pair seed by seed."""
-    from actlib.experiments.tuning import tuned_cell
+    from actlib.experiments.tuning import picked_cell
 
-    cell = tuned_cell("acf", domain, tuple(seeds))
+    cell = picked_cell("acf", domain, tuple(seeds))
     if cell is None:
         return None
     budget = (("batch_size", cell.batch_size), ("learning_rate", cell.learning_rate), ("n_eval", cell.n_eval),

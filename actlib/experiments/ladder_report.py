@@ -376,10 +376,10 @@ def acf_variant_verdict(records: Records, domain: str, rung: str, variant: str, 
 def tuned_diag_by_seed(domain: str, method: str) -> dict[int, float] | None:
     """Seed -> diag of Chapter 3's stored tuned cell of (``domain``, ``method``), if current (None otherwise)."""
     from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
-    from actlib.experiments.tuning import tuned_cell
+    from actlib.experiments.tuning import picked_cell
     from actlib.results import lookup
 
-    cell = tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
+    cell = picked_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
     found = None if cell is None else lookup(cell, "full")
     if found is None or found.status != "stored":
         return None

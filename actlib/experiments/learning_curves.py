@@ -1,6 +1,6 @@
 """Learning curves of Chapter 3's tuned cells (issue 18, item 3): how many steps a pick needs.
 
-For a (domain, method) whose random search has finished (:func:`actlib.experiments.tuning.tuned_cell`),
+For a (domain, method) whose random search has finished (:func:`actlib.experiments.tuning.picked_cell`),
 the pick is trained with one seed (:data:`~actlib.experiments.tuning.TUNING_SEED`) on the search's
 own training data, step for step as :func:`actlib.train.fit` would
 (:class:`~actlib.experiments.tuning.SegmentTrainer`), to the last of :data:`CURVE_STEPS`, and
@@ -37,8 +37,8 @@ from actlib.experiments.tuning import (
     TUNING_SEED,
     SegmentTrainer,
     StudyData,
+    picked_cell,
     study_spec,
-    tuned_cell,
 )
 
 __all__ = ["CURVE_STEPS", "PLATEAU_TOLERANCE", "CURVE_DOMAINS", "result_name", "curve_cell", "run_curve",
@@ -59,7 +59,7 @@ def result_name(domain: str, method: str) -> str:
 def curve_cell(domain: str, method: str, steps: Sequence[int] = CURVE_STEPS, *, directory=None):
     """The tuned cell of (``domain``, ``method``) with one seed, trained to ``max(steps)``; None
     while its search (journal in ``directory``, default ``data/tuning/``) has not finished."""
-    cell = tuned_cell(method, domain, (TUNING_SEED,), directory=directory)
+    cell = picked_cell(method, domain, (TUNING_SEED,), directory=directory)
     return None if cell is None else dataclasses.replace(cell, steps=int(max(steps)))
 
 
@@ -143,11 +143,11 @@ def plateau_cell(domain: str, method: str, seeds: Sequence[int], *, directory=No
 
     None while the search has not finished, while its curve is not stored (from the current pick,
     at :data:`CURVE_STEPS`), or when the curve plateaus within the search's own budget: then the
-    tuned cell (:func:`~actlib.experiments.tuning.tuned_cell`) already trains as long as the curve
+    tuned cell (:func:`~actlib.experiments.tuning.picked_cell`) already trains as long as the curve
     justifies. Otherwise the cell is the tuned one with ``steps`` = the plateau and
     ``budget="plateau"`` (named ``<name>_tuned_plateau``).
     """
-    cell = tuned_cell(method, domain, tuple(seeds), directory=directory)
+    cell = picked_cell(method, domain, tuple(seeds), directory=directory)
     if cell is None:
         return None
     one_seed = dataclasses.replace(cell, seeds=(TUNING_SEED,), steps=int(max(CURVE_STEPS)))

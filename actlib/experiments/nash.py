@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -340,29 +339,6 @@ TUNED_MODE = "quick"
 TUNED_VARIANTS = ("nash_at", "ws_at", "nash_a", "nash_t")
 
 
-def searched_pick(method: str, domain: str, seeds: Sequence[int], *, mode: str = TUNED_MODE,
-                  generator: str = TABLE_4_1_GENERATOR, directory: str | Path | None = None) -> Run | None:
-    """The cell of ``method``'s search pick on ``domain`` (:func:`actlib.experiments.tuning.tuned_cell`)
-    as Chapter 4 picks it, or None while a search or its defaults trial is missing.
-
-    On the toy domains (studies in the default journal folder) the pick is made against the
-    method's defaults trained and scored as one more trial of the search
-    (:class:`actlib.experiments.tuning.DefaultsTrial`): every method gets its 16 random draws and
-    its defaults, the same effort, and a search that found nothing as good as the defaults trains
-    the defaults. On Taxi and DoorKey (Chapter 3's searches, whose defaults are not scored as
-    trials) and in another ``directory``: the search's trials alone.
-    """
-    from actlib.experiments.tuning import stored_defaults_score, tuned_cell
-
-    defaults = None
-    if domain in TOY_DBN_DOMAINS and directory is None:
-        defaults = stored_defaults_score(method, domain, mode=mode, generator=generator)
-        if defaults is None:
-            return None
-    return tuned_cell(method, domain, tuple(seeds), mode=mode, generator=generator, directory=directory,
-                      defaults=defaults)
-
-
 def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
     """The tuned cell of ``method`` on a toy domain of Tables 4.1-4.2, or None while its searches
     run: a baseline's pick (:func:`actlib.experiments.tuning.tuned_cell`, named
@@ -385,7 +361,9 @@ def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
                                variants=TUNED_VARIANTS)
     if method not in BASELINES:
         raise ValueError(f"method: one of 'nash', {', '.join(map(repr, BASELINES))}; got {method!r}")
-    return searched_pick(method, domain, TUNED_SEEDS)
+    from actlib.experiments.tuning import picked_cell
+
+    return picked_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
 
 
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:

@@ -114,7 +114,7 @@ def _defaults_validation(domain: str, method: str) -> float | None:
 def picked_defaults(domain: str, method: str) -> bool | None:
     """Whether the tuned cell of ``method`` (``"acf"`` or a baseline) trains its defaults, which
     scored above every trial of its finished search on validation
-    (:func:`actlib.experiments.nash.searched_pick`); None while the search or its defaults trial is missing."""
+    (:func:`actlib.experiments.tuning.picked_cell`); None while the search or its defaults trial is missing."""
     defaults = _defaults_validation(domain, method)
     done, best, _, _ = _search(domain, method)
     if defaults is None or best is None or done < tuning.TRIALS:

@@ -5,7 +5,7 @@ search" (Table 4.2), and Nash-ACF with its ablations (A+T, A, T; Nash product or
 methods of that table. Nash-ACF is ACF plus an adapter, so its search starts where ACF's ends:
 
 1. **Pretraining**: the pick of ACF's own search on the domain
-   (:func:`actlib.experiments.nash.searched_pick`: the best of study ``ch4_<domain>_acf_<generator>_<mode>``
+   (:func:`actlib.experiments.tuning.picked_cell`: the best of study ``ch4_<domain>_acf_<generator>_<mode>``
    and ACF's defaults scored as one more trial)
    is trained once with seed :data:`~actlib.experiments.tuning.TUNING_SEED` on the study's
    training data, exactly as a trial of that search trains; the frozen energies' signals
@@ -61,7 +61,6 @@ from actlib.experiments.nash import (
     VARIANTS,
     NashCell,
     make_nash_cell,
-    searched_pick,
     train_adapter,
 )
 from actlib.experiments.tuning import (
@@ -140,8 +139,8 @@ class AdapterStudySpec:
 
 
 def _acf_pick(domain: str, mode: str, generator: str, directory, seeds: Sequence[int] = (TUNING_SEED,)):
-    """ACF's pick (:func:`actlib.experiments.nash.searched_pick`) trained with ``seeds``."""
-    cell = searched_pick("acf", domain, seeds, mode=mode, generator=generator, directory=directory)
+    """ACF's pick (:func:`actlib.experiments.tuning.picked_cell`) trained with ``seeds``."""
+    cell = tuning.picked_cell("acf", domain, seeds, mode=mode, generator=generator, directory=directory)
     if cell is None:
         raise ValueError(f"ACF's search on {domain!r} ({generator} generator, {mode}) has not finished its "
                          f"{tuning.TRIALS} trials, or its defaults trial is not stored: run python -m "
@@ -370,13 +369,13 @@ def tuned_nash_cell(domain: str, seeds: Sequence[int], *, mode: str = "quick", g
     """The Nash cell of the searches' picks, or None until ACF's search and every variant's have
     finished :data:`~actlib.experiments.tuning.TRIALS` trials.
 
-    Phase 1 trains ACF's pick (:func:`actlib.experiments.nash.searched_pick`) with ``seeds``; each
+    Phase 1 trains ACF's pick (:func:`actlib.experiments.tuning.picked_cell`) with ``seeds``; each
     variant's adapter uses its own study's best validation trial among the first ``TRIALS``
     (:attr:`~actlib.experiments.nash.NashCell.variant_settings`), at the studies' budget. A pick
     made on another pretraining than today's ACF pick is refused. The cell is named
     ``ch4_<domain>_nash_tuned_<generator>`` and scored on the evaluation set.
     """
-    pretrain = searched_pick("acf", domain, tuple(seeds), mode=mode, generator=generator, directory=directory)
+    pretrain = tuning.picked_cell("acf", domain, tuple(seeds), mode=mode, generator=generator, directory=directory)
     if pretrain is None:
         return None
     pick_hash = _acf_pick(domain, mode, generator, directory).config_hash

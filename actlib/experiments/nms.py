@@ -438,12 +438,12 @@ def make_taxi_cell(mode: str, seeds=None) -> TaxiPhaseCell:
 
 def make_tuned_taxi_cell() -> TaxiPhaseCell | None:
     """Table 6.1 from Chapter 3's tuned Taxi ACF (its search's pick, trained with the five tuned
-    seeds at the search's budget, :func:`actlib.experiments.tuning.tuned_cell`), with the full
+    seeds at the search's budget, :func:`actlib.experiments.tuning.picked_cell`), with the full
     adapters; None while that search has not finished."""
     from actlib.experiments.chapter3 import TUNED_MODE, TUNED_SEEDS
-    from actlib.experiments.tuning import tuned_cell
+    from actlib.experiments.tuning import picked_cell
 
-    pretrain = tuned_cell("acf", "taxi", TUNED_SEEDS, mode=TUNED_MODE)
+    pretrain = picked_cell("acf", "taxi", TUNED_SEEDS, mode=TUNED_MODE)
     return None if pretrain is None else TaxiPhaseCell(pretrain=pretrain, adapter_steps=1_000)
 
 

@@ -103,8 +103,8 @@ from actlib.experiments.protocol import Run
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "stored_defaults_score", "DefaultsTrial", "StudyData", "SegmentTrainer", "cell_trainer", "run_search",
-           "main"]
+           "TRIALS", "finished_trials", "tuned_cell", "picked_cell", "stored_defaults_score", "DefaultsTrial", "StudyData",
+           "SegmentTrainer", "cell_trainer", "run_search", "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
 TUNING_SEED = 0
@@ -811,6 +811,27 @@ def stored_defaults_score(method: str, domain: str, *, mode: str = "quick", gene
         return None
     scores = found.values["validation"]
     return -math.inf if scores is None else float(scores["value"])
+
+
+def picked_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
+                generator: str = "current", directory: str | Path | None = None) -> FactorizationCell | None:
+    """The cell of the pick every chapter trains: :func:`tuned_cell` made against the method's
+    defaults, or None while the search has not finished or its defaults trial is not stored.
+
+    For a study in the committed journal folder (``directory`` None), the pick is the better, on
+    validation, of the search's first :data:`TRIALS` trials and the method's defaults trained and
+    scored as one more trial (:class:`DefaultsTrial`, :func:`stored_defaults_score`): every method
+    gets its random draws and its defaults, the same effort, and a search that found nothing as
+    good as the defaults trains the defaults. For a study in another ``directory`` (a test's, an
+    ad hoc search's) there is no stored defaults trial: the search's trials alone.
+    """
+    defaults = None
+    if directory is None:
+        defaults = stored_defaults_score(method, domain, mode=mode, generator=generator)
+        if defaults is None:
+            return None
+    return tuned_cell(method, domain, tuple(seeds), mode=mode, generator=generator, directory=directory,
+                      defaults=defaults)
 
 
 def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,

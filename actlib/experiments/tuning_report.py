@@ -24,10 +24,10 @@ from actlib.experiments.tuning import (
     TRIALS,
     TUNING_SEED,
     finished_trials,
+    picked_cell,
     stored_defaults_score,
     study_name,
     summary,
-    tuned_cell,
 )
 from actlib.results import lookup
 
@@ -42,7 +42,7 @@ def _seed_diags(values: dict[str, Any] | None) -> list[float] | None:
 def tuned_diags(domain: str, method: str) -> list[float] | None:
     """Per-seed mean diagonal R² of the stored, current tuned run, or None (no finished search,
     or the run is not stored with the search's current pick)."""
-    cell = tuned_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
+    cell = picked_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE)
     return None if cell is None else _seed_diags(lookup(cell, "full").values)
 
 
@@ -54,7 +54,7 @@ def budget_diags(domain: str, method: str) -> tuple[int, list[float]] | None:
 
     if learning_curves.stored_curve(domain, method) is None:
         return None
-    cell = learning_curves.plateau_cell(domain, method, TUNED_SEEDS) or tuned_cell(method, domain, TUNED_SEEDS,
+    cell = learning_curves.plateau_cell(domain, method, TUNED_SEEDS) or picked_cell(method, domain, TUNED_SEEDS,
                                                                                     mode=TUNED_MODE)
     diags = None if cell is None else _seed_diags(lookup(cell, "full").values)
     return None if diags is None else (cell.steps, diags)
