@@ -325,6 +325,31 @@ def test_stored_defaults_score_reads_the_defaults_trial_s_validation_score():
     assert tuning.stored_defaults_score("acf", "dbn_diagonal", generator="current") is None  # never run
 
 
+@pytest.mark.parametrize("method, source", [("acf", "defaults"), ("markov", "search")])
+def test_chapter_3_s_pick_is_the_better_of_the_search_and_the_defaults_trial(method, source, monkeypatch):
+    # committed Taxi journals and defaults trials: ACF's defaults (validation diag 0.528) beat its
+    # 16 random trials' best (0.463); Markov's search beats its defaults
+    monkeypatch.setattr(tuning, "TRIALS", 16)
+    best = tuning.summary(method, "taxi")["best_validation"]["value"]
+    defaults = tuning.stored_defaults_score(method, "taxi")
+    picked = tuning.picked_source(method, "taxi")
+    assert picked == (source, max(best, defaults))
+    pick, search = tuning.picked_cell(method, "taxi", (0, 1)), tuning.tuned_cell(method, "taxi", (0, 1))
+    untuned = make_cell("taxi", method, mode="quick")
+    assert pick.name == search.name == f"ch3_taxi_{method}_tuned" and pick.seeds == (0, 1)
+    assert (pick == search) == (source == "search")
+    assert (dict(pick.method_config) == dict(untuned.method_config)
+            and pick.learning_rate == untuned.learning_rate) == (source == "defaults")
+
+
+def test_a_pick_waits_for_its_defaults_trial(monkeypatch):
+    monkeypatch.setattr(tuning, "TRIALS", 16)
+    monkeypatch.setattr(tuning, "stored_defaults_score", lambda *args, **kwargs: None)
+    assert tuning.tuned_cell("acf", "taxi", (0,)) is not None  # the search has finished...
+    assert tuning.picked_cell("acf", "taxi", (0,)) is None  # ...but its defaults have not been scored
+    assert tuning.picked_source("acf", "taxi") is None
+
+
 def test_a_learning_curve_retrains_the_pick_and_scores_validation(reference, monkeypatch):
     """The curve's last checkpoint at the search's budget is the pick's own validation score."""
     from actlib.experiments import learning_curves

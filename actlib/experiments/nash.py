@@ -370,8 +370,9 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
     six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
     the A+T adapter only. In full mode also, on the toy domains, every searched method's defaults
-    scored as a trial of its search (:class:`actlib.experiments.tuning.DefaultsTrial`), and the
-    tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`)."""
+    scored as a trial of its search (:class:`actlib.experiments.tuning.DefaultsTrial`), the
+    tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`),
+    and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -388,6 +389,11 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         tuned = (tuned_table_cell(domain, method) for domain in chosen for method in wanted
                  if domain in TOY_DBN_DOMAINS or method == "nash")
         out += [cell for cell in tuned if cell is not None]
+        if "nash" in wanted:  # where the factors tuned ACF loses go
+            from actlib.experiments.lost_factors import lost_factors_cell
+
+            lost = (lost_factors_cell(domain) for domain in chosen if domain in TOY_DBN_DOMAINS)
+            out += [cell for cell in lost if cell is not None]
     return out
 
 

@@ -114,12 +114,12 @@ def _defaults_validation(domain: str, method: str) -> float | None:
 def picked_defaults(domain: str, method: str) -> bool | None:
     """Whether the tuned cell of ``method`` (``"acf"`` or a baseline) trains its defaults, which
     scored above every trial of its finished search on validation
-    (:func:`actlib.experiments.tuning.picked_cell`); None while the search or its defaults trial is missing."""
-    defaults = _defaults_validation(domain, method)
-    done, best, _, _ = _search(domain, method)
-    if defaults is None or best is None or done < tuning.TRIALS:
+    (:func:`actlib.experiments.tuning.picked_source`); None while the search or its defaults trial
+    is missing, and for the adapter variants."""
+    if method in VARIANTS:
         return None
-    return defaults > best
+    source = tuning.picked_source(method, domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+    return None if source is None else source[0] == "defaults"
 
 
 def defaults_against_picks(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> str:

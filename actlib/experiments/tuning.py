@@ -103,7 +103,7 @@ from actlib.experiments.protocol import Run
 __all__ = ["LogUniform", "Choice", "Widths", "SEARCH_SPACES", "CELL_FIELDS", "TUNING_SEED",
            "VALIDATION_SEED_OFFSET", "REDUCTION_FACTOR", "StudySpec", "study_spec", "study_name",
            "journal_path", "slot_seed", "config_from_params", "run_study", "run_in_turn", "best_config", "summary",
-           "TRIALS", "finished_trials", "tuned_cell", "picked_cell", "stored_defaults_score", "DefaultsTrial", "StudyData",
+           "TRIALS", "finished_trials", "tuned_cell", "picked_cell", "picked_source", "stored_defaults_score", "DefaultsTrial", "StudyData",
            "SegmentTrainer", "cell_trainer", "run_search", "main"]
 
 #: Training seed of every trial (the first seed of the reported cells).
@@ -765,6 +765,24 @@ def finished_trials(method: str, domain: str, *, mode: str = "quick", directory:
     return _finished(_study(method, domain, mode, directory, generator))
 
 
+def _search_best(study):
+    """The complete trial with the best validation score among the study's first :data:`TRIALS`
+    finished ones, or None while fewer have finished or none of them completed."""
+    from optuna.trial import TrialState
+
+    done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+    if len(done) < TRIALS:
+        return None
+    first = sorted(done, key=lambda t: t.number)[:TRIALS]
+    complete = [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
+    return max(complete, key=lambda t: t.value, default=None)
+
+
+def _defaults_win(defaults: float | None, best: float) -> bool:
+    """The pick rule: the defaults are trained only when they scored strictly above the search's best."""
+    return defaults is not None and defaults > best
+
+
 def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
                directory: str | Path | None = None, generator: str = "current",
                defaults: float | None = None) -> FactorizationCell | None:
@@ -780,20 +798,13 @@ def tuned_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "q
     the validation set it was picked on; it is named ``<domain>_<method>_tuned`` and records the
     study's name in ``tuned``.
     """
-    from optuna.trial import TrialState
-
     if not journal_path(method, domain, mode, directory, generator).is_file():
         return None
     study = _study(method, domain, mode, directory, generator)  # read once
-    done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
-    if len(done) < TRIALS:
+    best = _search_best(study)
+    if best is None:
         return None
-    first = sorted(done, key=lambda t: t.number)[:TRIALS]
-    complete = [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
-    if not complete:
-        return None
-    best = max(complete, key=lambda t: t.value)
-    overrides = {} if defaults is not None and defaults > best.value else config_from_params(method, best.params)
+    overrides = {} if _defaults_win(defaults, best.value) else config_from_params(method, best.params)
     spec = study.user_attrs["spec"]  # the search's budget: the mode's, unless a test shrank it
     return make_cell(domain, method, mode=mode, seeds=tuple(seeds), tuned=study_name(method, domain, mode, generator),
                      generator=generator,
@@ -832,6 +843,20 @@ def picked_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "
             return None
     return tuned_cell(method, domain, tuple(seeds), mode=mode, generator=generator, directory=directory,
                       defaults=defaults)
+
+
+def picked_source(method: str, domain: str, *, mode: str = "quick",
+                  generator: str = "current") -> tuple[str, float] | None:
+    """Where :func:`picked_cell`'s pick comes from, and the validation score it was picked on:
+    ``("search", best trial's score)`` or ``("defaults", the defaults trial's score)``; None while
+    the search has not finished or its defaults trial is not stored."""
+    defaults = stored_defaults_score(method, domain, mode=mode, generator=generator)
+    if defaults is None or not journal_path(method, domain, mode, None, generator).is_file():
+        return None
+    best = _search_best(_study(method, domain, mode, None, generator))
+    if best is None:
+        return None
+    return ("defaults", defaults) if _defaults_win(defaults, best.value) else ("search", float(best.value))
 
 
 def summary(method: str, domain: str, *, mode: str = "quick", directory: str | Path | None = None,

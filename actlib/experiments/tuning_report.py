@@ -25,6 +25,7 @@ from actlib.experiments.tuning import (
     TUNING_SEED,
     finished_trials,
     picked_cell,
+    picked_source,
     stored_defaults_score,
     study_name,
     summary,
@@ -69,7 +70,8 @@ def _fmt(values: Sequence[float] | None) -> str | None:
 
 def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] = tuple(METHODS)) -> list[dict[str, Any]]:
     """One row per (domain, method) with a search: trials finished, the best validation score and
-    the defaults' scored as one more trial (:class:`~actlib.experiments.tuning.DefaultsTrial`), the
+    the defaults' scored as one more trial (:class:`~actlib.experiments.tuning.DefaultsTrial`),
+    which of the two the tuned run trains (``picked``, :func:`~actlib.experiments.tuning.picked_source`), the
     search's speed (trials per hour; the share of the trials' full step budgets the pruner let
     them train),
     the tuned run's test score (mean, seed range) and the untuned quick and full cells', beside the
@@ -85,10 +87,13 @@ def search_rows(domains: Sequence[str] = tuple(DOMAINS), methods: Sequence[str] 
             untuned = {mode: _seed_diags(lookup(make_cell(domain, method, mode=mode), mode).values)
                        for mode in ("quick", "full")}
             defaults = stored_defaults_score(method, domain, mode=TUNED_MODE)
+            source = picked_source(method, domain, mode=TUNED_MODE)
             rows.append({
                 "domain": domain, "method": method, "trials": f"{min(done, TRIALS)}/{TRIALS}",
                 "best validation diag": None if best is None else round(best["value"], 3),
                 "defaults: validation diag": "not yet run" if defaults is None else round(defaults, 3),
+                "picked": source[0] if source else ("search not finished" if done < TRIALS
+                                                    else "defaults not yet run"),
                 "trials per hour": speed["trials_per_hour"], "steps trained": speed["steps_share"],
                 "tuned: test diag": _fmt(tuned_diags(domain, method)) or ("search not finished" if done < TRIALS
                                                                           else "not yet run"),
@@ -164,8 +169,9 @@ def pick_against_seeds(domain: str, method: str) -> str | None:
     diags = tuned_diags(domain, method)
     if diags is None:
         return None
-    best = summary(method, domain, mode=TUNED_MODE)["best_validation"]
-    return (f"{_NAMES[method]}'s pick on {domain} scored {best['value']:.3f} on the validation set with training "
+    source, value = picked_source(method, domain, mode=TUNED_MODE)
+    picked = "" if source == "search" else " (its defaults)"
+    return (f"{_NAMES[method]}'s pick{picked} on {domain} scored {value:.3f} on the validation set with training "
             f"seed {TUNING_SEED}; its {len(diags)} seeds score {min(diags):.3f}–{max(diags):.3f} on the evaluation set")
 
 

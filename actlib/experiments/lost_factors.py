@@ -1,0 +1,177 @@
+"""Where the factors ACF loses go (Chapter 4, issue 19): missing from the latents, or mixed in them.
+
+:func:`actlib.experiments.nash_report.factor_status` calls a factor *lost* when the R² its latents
+explain one at a time sums below :data:`~actlib.experiments.nash_report.HELD_R2`. That test reads
+each latent alone, so it cannot tell two causes apart, and they call for different remedies:
+
+* **absent**: the encoder has thrown the factor away; no regressor of all the latents together
+  recovers it. No adapter on frozen latents can bring it back (Nash-ACF's second phase only
+  re-expresses what the encoder holds); the pretraining objective or its budget is at fault.
+* **mixed**: the latents hold the factor jointly but no single latent does, in a mixing that
+  per-latent sums do not see (a rotation gives sums near 1; a nonlinear mixing need not). A
+  bijective adapter can in principle undo it.
+
+:class:`LostFactorsCell` retrains the pretraining phase of a stored tuned Nash cell (the same
+cell, seeds and data, so the same encoders: :func:`actlib.experiments.factorization.train_cell`
+is deterministic under a fixed seed) and scores, for every seed and factor ``s_j`` of the
+evaluation set, the per-latent R² row of :func:`actlib.metrics.r2_matrix` (as the Nash cell
+scored it; the result records the largest difference from the stored matrix) and the *joint*
+R² of the regressor ``h_j: z -> s_j`` on all ``K`` latents (the same MLP family, split and seed,
+one block of every latent column), and each latent's standard deviation (a latent whose spread
+is below :data:`DEAD_STD` of the largest is *dead*).
+
+Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
+``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
+"latent_std", "status", "factors"}], "stored_r2_max_diff", "timing_s"}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from actlib.experiments.factorization import FactorizationCell, train_cell
+from actlib.experiments.protocol import Run
+
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "lost_factors_cell", "summarise"]
+
+#: A latent whose standard deviation on the evaluation set is below this share of the largest
+#: latent's is *dead*: it carries (almost) nothing.
+DEAD_STD = 0.05
+#: What becomes of each factor, from the per-latent and joint R² (:func:`classify_factors`).
+FACTOR_KINDS = ("held", "split", "mixed", "absent")
+
+
+def classify_factors(r2, joint_r2, threshold: float) -> list[str]:
+    """One kind of :data:`FACTOR_KINDS` per factor (column) of a per-latent R² matrix ``r2``
+    ``[K_z, K_s]`` and the joint R² ``joint_r2`` ``[K_s]``: *held* (one latent explains at least
+    ``threshold``), *split* (no latent does, their sum does), *mixed* (neither, but all latents
+    together do) or *absent* (not even all latents together)."""
+    r2 = np.clip(np.asarray(r2, dtype=float), 0.0, 1.0)
+    joint = np.clip(np.asarray(joint_r2, dtype=float), 0.0, 1.0)
+    if r2.ndim != 2 or joint.shape != (r2.shape[1],):
+        raise ValueError(f"r2 must be [K_z, K_s] and joint_r2 [K_s]; got shapes {r2.shape} and {joint.shape}")
+    kinds = []
+    for best, total, together in zip(r2.max(axis=0), r2.sum(axis=0), joint, strict=True):
+        if best >= threshold:
+            kinds.append("held")
+        elif total >= threshold:
+            kinds.append("split")
+        else:
+            kinds.append("mixed" if together >= threshold else "absent")
+    return kinds
+
+
+@dataclasses.dataclass(frozen=True)
+class LostFactorsCell(Run):
+    """The pretraining of a Nash cell retrained and read factor by factor (module docstring).
+
+    Attributes:
+        domain: the toy DBN domain.
+        pretrain: the Nash cell's pretraining cell (:attr:`actlib.experiments.nash.NashCell.pretrain`).
+        generator, domain_overrides: the Nash cell's data (:class:`~actlib.experiments.nash.NashCell`).
+        reference: the stored Nash cell whose ACF matrices the retrained ones must reproduce
+            (None: nothing to compare with, e.g. a test's tiny cell).
+    """
+
+    domain: str
+    pretrain: FactorizationCell
+    generator: str
+    domain_overrides: tuple[tuple[str, float], ...]
+    reference: str | None
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return tuple(self.pretrain.seeds)
+
+    @property
+    def name(self) -> str:
+        return f"ch4_{self.domain}_acf_lost_factors"
+
+    def as_config(self) -> dict[str, Any]:
+        return {"domain": self.domain, "generator": self.generator, "domain_overrides": list(self.domain_overrides),
+                "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
+                "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
+
+    @property
+    def budget(self) -> str:
+        return f"{len(self.seeds)} seed(s), {self.pretrain.steps} steps"
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Retrain the pretraining, score every seed (module docstring)."""
+        from actlib.experiments.nash_report import HELD_R2
+        from actlib.metrics import r2_matrix
+        from actlib.results import load_result
+
+        start = time.perf_counter()
+        trained = train_cell(dataclasses.replace(self.pretrain, generator=self.generator), progress=progress,
+                             domain_overrides=self.domain_overrides)
+        train_s = time.perf_counter() - start
+        states = np.asarray(trained.evaluation.state)
+        stored = {} if self.reference is None else {
+            row["seed"]: np.asarray(row["r2"]) for row in load_result(self.reference)["values"]["acf"]["per_seed"]}
+        rows, differences = [], []
+        for index, seed in enumerate(self.seeds):
+            z = trained.encode(index)
+            r2 = r2_matrix(z, states, seed=seed)
+            joint = r2_matrix(z, states, z_blocks=[list(range(z.shape[1]))], seed=seed)[0]
+            if seed in stored:
+                differences.append(float(np.abs(r2 - stored[seed]).max()))
+            std = z.std(axis=0)
+            rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
+                         "dead_latents": int((std < DEAD_STD * std.max()).sum()),
+                         "factors": classify_factors(r2, joint, HELD_R2)})
+        return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
+                "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
+
+
+def lost_factors_cell(domain: str) -> LostFactorsCell | None:
+    """The cell of ``domain``'s tuned Nash cell (:func:`actlib.experiments.nash.tuned_table_cell`),
+    or None while that cell's searches run."""
+    from actlib.experiments.nash import tuned_table_cell
+
+    nash = tuned_table_cell(domain)
+    if nash is None:
+        return None
+    return LostFactorsCell(domain=domain, pretrain=nash.pretrain, generator=nash.generator,
+                           domain_overrides=tuple(nash.domain_overrides), reference=nash.name)
+
+
+def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
+    """Rows (one per domain: how many factors of each kind, over every seed; dead latents; the
+    joint R² of the factors that are not held) and a sentence, from the stored, current cells."""
+    from actlib.results import lookup
+
+    rows, totals = [], dict.fromkeys(FACTOR_KINDS, 0)
+    worst_diff = 0.0
+    for domain in domains:
+        cell = lost_factors_cell(domain)
+        values = None if cell is None else lookup(cell, "full").values
+        if values is None:
+            continue
+        counts = dict.fromkeys(FACTOR_KINDS, 0)
+        joint_not_held = []
+        for row in values["per_seed"]:
+            for kind, joint in zip(row["factors"], row["joint_r2"], strict=True):
+                counts[kind] += 1
+                if kind != "held":
+                    joint_not_held.append(joint)
+        for kind in FACTOR_KINDS:
+            totals[kind] += counts[kind]
+        worst_diff = max(worst_diff, values["stored_r2_max_diff"] or 0.0)
+        rows.append({"domain": domain, **counts,
+                     "dead latents": sum(row["dead_latents"] for row in values["per_seed"]),
+                     "joint R² of the factors not held": (float(np.median(joint_not_held)) if joint_not_held else None),
+                     "source": f"ours: {cell.name} (the tuned Nash cell's ACF, retrained)"})
+    if not rows:
+        return rows, "no lost-factor diagnosis is stored yet"
+    n = sum(totals.values())
+    sentence = (f"of the {n} (seed, factor) pairs of {len(rows)} domains, {totals['held']} are held by one latent, "
+                f"{totals['split']} split over several, {totals['mixed']} mixed (no latent alone, but all together "
+                f"explain them) and {totals['absent']} absent (not even all the latents together explain them); "
+                f"the retrained encoders reproduce the stored R² matrices to within {worst_diff:.3f}")
+    return rows, sentence

@@ -1,0 +1,47 @@
+"""Where ACF's lost factors go (:mod:`actlib.experiments.lost_factors`): the classification, a tiny
+retrained cell, and the chapter's cells on the committed tuned Nash cells."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from actlib.experiments import lost_factors
+from actlib.experiments.factorization import TOY_DBN_DOMAINS, make_cell
+
+
+def test_each_factor_is_held_split_mixed_or_absent():
+    # columns: one latent explains s_0; s_1 is spread over two latents; s_2 only jointly; s_3 nowhere
+    r2 = np.array([[0.95, 0.45, 0.10, 0.05],
+                   [0.00, 0.40, 0.20, 0.10],
+                   [0.02, 0.01, 0.30, 0.00]])
+    joint = np.array([0.97, 0.90, 0.85, 0.30])
+    assert lost_factors.classify_factors(r2, joint, 0.8) == ["held", "split", "mixed", "absent"]
+    assert lost_factors.classify_factors(r2, joint, 0.2) == ["held", "held", "held", "mixed"]
+    with pytest.raises(ValueError, match="joint_r2"):
+        lost_factors.classify_factors(r2, joint[:3], 0.8)
+
+
+def test_a_tiny_cell_scores_every_seed_and_factor():
+    pretrain = make_cell("dbn_diagonal", "acf", mode="quick", seeds=(0, 1), steps=30, n_train=512, n_eval=256,
+                         generator="reference")
+    cell = lost_factors.LostFactorsCell(domain="dbn_diagonal", pretrain=pretrain, generator="reference",
+                                        domain_overrides=(), reference=None)
+    assert cell.name == "ch4_dbn_diagonal_acf_lost_factors" and cell.seeds == (0, 1)
+    values = cell.execute(progress=False)
+    again = cell.execute(progress=False)
+    assert [row["seed"] for row in values["per_seed"]] == [0, 1] and values["stored_r2_max_diff"] is None
+    for row, repeat in zip(values["per_seed"], again["per_seed"], strict=True):
+        r2, joint = np.asarray(row["r2"]), np.asarray(row["joint_r2"])
+        assert r2.shape == (4, 4) and joint.shape == (4,) and len(row["latent_std"]) == 4
+        assert set(row["factors"]) <= set(lost_factors.FACTOR_KINDS) and len(row["factors"]) == 4
+        assert row == repeat  # the same seed, data and regressor: the same numbers
+
+
+def test_the_chapter_s_cells_retrain_the_tuned_nash_cells_pretraining():
+    from actlib.experiments.nash import tuned_table_cell
+
+    for domain in TOY_DBN_DOMAINS:
+        cell, nash = lost_factors.lost_factors_cell(domain), tuned_table_cell(domain)
+        assert cell.pretrain == nash.pretrain and cell.generator == nash.generator == "reference"
+        assert cell.reference == nash.name and cell.seeds == nash.pretrain.seeds
