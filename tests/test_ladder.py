@@ -394,11 +394,11 @@ def test_unbounded_verdict_reads_linear_latents_against_tanh():
 
 def test_a_tuned_rung_is_the_stored_tuned_cell_with_one_change_and_pairs_with_it():
     from actlib.experiments import ladder_report as report
-    from actlib.experiments.tuning import tuned_cell
+    from actlib.experiments.tuning import picked_cell
     from actlib.results import load_result
 
     rung = ladder.ladder()["ch3_ladder_f_taxi_zeta_as_written_tuned"]
-    cell, tuned = rung.cell("acf"), tuned_cell("acf", "taxi", rung.seeds)
+    cell, tuned = rung.cell("acf"), picked_cell("acf", "taxi", rung.seeds)
     assert dict(cell.method_config)["zeta"] == "as_written"
     without = dataclasses.replace(cell, method_config=tuple(i for i in cell.method_config if i[0] != "zeta"))
     assert without.as_config() == {k: v for k, v in tuned.as_config().items() if k != "tuned"}

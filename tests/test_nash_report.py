@@ -77,12 +77,15 @@ def test_budget_matched_pairs_the_same_seed_and_budget():
 
 
 def test_defaults_against_picks_counts_only_finished_searches_with_scored_defaults(monkeypatch):
-    monkeypatch.setattr(nash_report, "_defaults_validation", lambda domain, method: 0.5)
-    monkeypatch.setattr(nash_report, "_search", lambda domain, method: (16, 0.4 if method == "acf" else 0.6, None, ""))
+    from actlib.experiments import tuning
+
+    monkeypatch.setattr(tuning, "picked_source", lambda method, domain, **kwargs: (
+        ("defaults", 0.5) if method == "acf" else ("search", 0.6)))
     sentence = nash_report.defaults_against_picks()
     assert "on 5 of 25 finished searches (acf on 5)" in sentence
     assert nash_report.picked_defaults("dbn_diagonal", "acf") and not nash_report.picked_defaults("dbn_diagonal", "gcl")
-    monkeypatch.setattr(nash_report, "_search", lambda domain, method: (3, 0.4, None, ""))  # unfinished
+    assert nash_report.picked_defaults("dbn_diagonal", "nash_at") is None  # an adapter variant has no defaults trial
+    monkeypatch.setattr(tuning, "picked_source", lambda method, domain, **kwargs: None)  # unfinished
     assert nash_report.defaults_against_picks().startswith("no finished search")
     assert nash_report.picked_defaults("dbn_diagonal", "acf") is None
 

@@ -63,10 +63,13 @@ def test_no_verdict_without_acf_and_a_baseline(monkeypatch):
     assert tuning_report.verdicts(domains=("taxi",)) == {}
 
 
-def test_pick_against_seeds_quotes_the_validation_score_and_the_seed_range(monkeypatch):
+@pytest.mark.parametrize("method, source", [("acf", "defaults"), ("markov", "search")])
+def test_pick_against_seeds_quotes_the_pick_s_validation_score_and_the_seed_range(method, source, monkeypatch):
+    # committed Taxi searches: ACF's pick is its defaults (validation 0.528 against the search's 0.463)
     monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: [0.4, 0.9, 0.5])
-    sentence = tuning_report.pick_against_seeds("taxi", "acf")
-    best = tuning.summary("acf", "taxi")["best_validation"]["value"]
-    assert f"scored {best:.3f} on the validation set" in sentence and "0.400–0.900" in sentence
+    sentence = tuning_report.pick_against_seeds("taxi", method)
+    picked, value = tuning.picked_source(method, "taxi")
+    assert picked == source and f"scored {value:.3f} on the validation set" in sentence and "0.400–0.900" in sentence
+    assert ("(its defaults)" in sentence) == (source == "defaults")
     monkeypatch.setattr(tuning_report, "tuned_diags", lambda domain, method: None)
-    assert tuning_report.pick_against_seeds("taxi", "acf") is None
+    assert tuning_report.pick_against_seeds("taxi", method) is None

@@ -170,8 +170,21 @@ def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     if not rows:
         return rows, "no lost-factor diagnosis is stored yet"
     n = sum(totals.values())
+    not_held = {kind: totals[kind] for kind in FACTOR_KINDS if kind != "held"}
+    most = max(not_held, key=not_held.get)
+    conclusion = ("every factor is held by one latent" if not any(not_held.values()) else
+                  f"so most of the factors not held ({not_held[most]} of {sum(not_held.values())}) are {most}: "
+                  f"{_MEANING[most]}")
     sentence = (f"of the {n} (seed, factor) pairs of {len(rows)} domains, {totals['held']} are held by one latent, "
                 f"{totals['split']} split over several, {totals['mixed']} mixed (no latent alone, but all together "
                 f"explain them) and {totals['absent']} absent (not even all the latents together explain them); "
-                f"the retrained encoders reproduce the stored R² matrices to within {worst_diff:.3f}")
+                f"the retrained encoders reproduce the stored R² matrices to within {worst_diff:.3f}; {conclusion}")
     return rows, sentence
+
+
+_MEANING = {
+    "split": "spread over several latents, the mixing a bijective adapter is built to undo",
+    "mixed": "in the latents jointly but in a nonlinear mixing, which a bijective adapter could in principle undo",
+    "absent": "missing from the encoder itself, out of reach of any adapter on frozen latents: that part of the "
+              "gap lies in ACF's pretraining",
+}
