@@ -22,11 +22,21 @@ def test_each_factor_is_held_split_mixed_or_absent():
         lost_factors.classify_factors(r2, joint[:3], 0.8)
 
 
+def test_the_linear_oracle_undoes_an_affine_mixing_exactly():
+    rng = np.random.default_rng(0)
+    s_fit, s = rng.normal(size=(200, 3)), rng.normal(size=(50, 3))
+    mixing, shift = rng.normal(size=(3, 3)), rng.normal(size=3)
+    recovered = lost_factors.linear_oracle(s_fit @ mixing + shift, s_fit, s @ mixing + shift)
+    np.testing.assert_allclose(recovered, s, atol=1e-9)
+    with pytest.raises(ValueError, match="z_fit"):
+        lost_factors.linear_oracle(s_fit, s_fit[:10], s)
+
+
 def test_a_tiny_cell_scores_every_seed_and_factor():
     pretrain = make_cell("dbn_diagonal", "acf", mode="quick", seeds=(0, 1), steps=30, n_train=512, n_eval=256,
                          generator="reference")
     cell = lost_factors.LostFactorsCell(domain="dbn_diagonal", pretrain=pretrain, generator="reference",
-                                        domain_overrides=(), reference=None)
+                                        domain_overrides=(), n_signal=256, reference=None)
     assert cell.name == "ch4_dbn_diagonal_acf_lost_factors" and cell.seeds == (0, 1)
     values = cell.execute(progress=False)
     again = cell.execute(progress=False)
@@ -35,6 +45,7 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         r2, joint = np.asarray(row["r2"]), np.asarray(row["joint_r2"])
         assert r2.shape == (4, 4) and joint.shape == (4,) and len(row["latent_std"]) == 4
         assert set(row["factors"]) <= set(lost_factors.FACTOR_KINDS) and len(row["factors"]) == 4
+        assert 0.0 <= row["corrected_diag"] <= 1.0 and 0.0 <= row["oracle_corrected_diag"] <= 1.0
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 
@@ -44,4 +55,4 @@ def test_the_chapter_s_cells_retrain_the_tuned_nash_cells_pretraining():
     for domain in TOY_DBN_DOMAINS:
         cell, nash = lost_factors.lost_factors_cell(domain), tuned_table_cell(domain)
         assert cell.pretrain == nash.pretrain and cell.generator == nash.generator == "reference"
-        assert cell.reference == nash.name and cell.seeds == nash.pretrain.seeds
+        assert cell.reference == nash.name and cell.seeds == nash.pretrain.seeds and cell.n_signal == nash.n_signal

@@ -20,9 +20,16 @@ R² of the regressor ``h_j: z -> s_j`` on all ``K`` latents (the same MLP family
 one block of every latent column), and each latent's standard deviation (a latent whose spread
 is below :data:`DEAD_STD` of the largest is *dead*).
 
+It also scores a **supervised linear oracle**: the affine map from the latents to the true factors
+fitted by least squares on the ``n_signal`` training transitions the adapter trains on, applied
+to the evaluation latents and scored like every adapter (corrected d̄, Eq. 4.32). It uses the
+ground truth, so no method can use it; it bounds what a linear adapter on these frozen latents
+could reach, to set against what the A+T adapter's unsupervised objective reaches.
+
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
-"latent_std", "status", "factors"}], "stored_r2_max_diff", "timing_s"}``.
+"latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag"}],
+"stored_r2_max_diff", "timing_s"}``.
 """
 
 from __future__ import annotations
@@ -37,7 +44,8 @@ import numpy as np
 from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 
-__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "lost_factors_cell", "summarise"]
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "linear_oracle", "lost_factors_cell",
+           "summarise", "oracle_gap"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
@@ -66,6 +74,17 @@ def classify_factors(r2, joint_r2, threshold: float) -> list[str]:
     return kinds
 
 
+def linear_oracle(z_fit, s_fit, z) -> np.ndarray:
+    """The supervised affine map from latents to factors, fitted by least squares on
+    ``(z_fit [N, K_z], s_fit [N, K_s])`` and applied to ``z [M, K_z]``: ``[M, K_s]``."""
+    z_fit, s_fit, z = (np.asarray(a, dtype=np.float64) for a in (z_fit, s_fit, z))
+    if z_fit.ndim != 2 or s_fit.ndim != 2 or len(z_fit) != len(s_fit) or z.ndim != 2 or z.shape[1] != z_fit.shape[1]:
+        raise ValueError(f"z_fit [N, K_z], s_fit [N, K_s] and z [M, K_z] expected; got shapes "
+                         f"{z_fit.shape}, {s_fit.shape} and {z.shape}")
+    weights, *_ = np.linalg.lstsq(np.c_[z_fit, np.ones(len(z_fit))], s_fit, rcond=None)
+    return np.c_[z, np.ones(len(z))] @ weights
+
+
 @dataclasses.dataclass(frozen=True)
 class LostFactorsCell(Run):
     """The pretraining of a Nash cell retrained and read factor by factor (module docstring).
@@ -73,7 +92,8 @@ class LostFactorsCell(Run):
     Attributes:
         domain: the toy DBN domain.
         pretrain: the Nash cell's pretraining cell (:attr:`actlib.experiments.nash.NashCell.pretrain`).
-        generator, domain_overrides: the Nash cell's data (:class:`~actlib.experiments.nash.NashCell`).
+        generator, domain_overrides, n_signal: the Nash cell's data and the number of training
+            transitions its adapters train on (:class:`~actlib.experiments.nash.NashCell`).
         reference: the stored Nash cell whose ACF matrices the retrained ones must reproduce
             (None: nothing to compare with, e.g. a test's tiny cell).
     """
@@ -82,6 +102,7 @@ class LostFactorsCell(Run):
     pretrain: FactorizationCell
     generator: str
     domain_overrides: tuple[tuple[str, float], ...]
+    n_signal: int
     reference: str | None
 
     @property
@@ -94,6 +115,7 @@ class LostFactorsCell(Run):
 
     def as_config(self) -> dict[str, Any]:
         return {"domain": self.domain, "generator": self.generator, "domain_overrides": list(self.domain_overrides),
+                "n_signal": self.n_signal, "oracle": "affine least squares on the n_signal training transitions",
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
@@ -103,15 +125,18 @@ class LostFactorsCell(Run):
 
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Retrain the pretraining, score every seed (module docstring)."""
+        from actlib.experiments.factorization import score_latents
         from actlib.experiments.nash_report import HELD_R2
-        from actlib.metrics import r2_matrix
+        from actlib.metrics import baseline_r2, r2_matrix
         from actlib.results import load_result
 
         start = time.perf_counter()
         trained = train_cell(dataclasses.replace(self.pretrain, generator=self.generator), progress=progress,
-                             domain_overrides=self.domain_overrides)
+                             keep_train=self.n_signal, domain_overrides=self.domain_overrides)
         train_s = time.perf_counter() - start
         states = np.asarray(trained.evaluation.state)
+        baseline = baseline_r2(states, seed=self.pretrain.data_seed)
+        subset = trained.train_subset
         stored = {} if self.reference is None else {
             row["seed"]: np.asarray(row["r2"]) for row in load_result(self.reference)["values"]["acf"]["per_seed"]}
         rows, differences = [], []
@@ -122,9 +147,13 @@ class LostFactorsCell(Run):
             if seed in stored:
                 differences.append(float(np.abs(r2 - stored[seed]).max()))
             std = z.std(axis=0)
+            oracle = linear_oracle(trained.encode(index, subset.obs), np.asarray(subset.state), z)
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
-                         "factors": classify_factors(r2, joint, HELD_R2)})
+                         "factors": classify_factors(r2, joint, HELD_R2),
+                         "corrected_diag": score_latents(z, states, seed=seed, baseline=baseline)["corrected"]["diag"],
+                         "oracle_corrected_diag": score_latents(oracle, states, seed=seed,
+                                                                baseline=baseline)["corrected"]["diag"]})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
                 "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
 
@@ -138,12 +167,13 @@ def lost_factors_cell(domain: str) -> LostFactorsCell | None:
     if nash is None:
         return None
     return LostFactorsCell(domain=domain, pretrain=nash.pretrain, generator=nash.generator,
-                           domain_overrides=tuple(nash.domain_overrides), reference=nash.name)
+                           domain_overrides=tuple(nash.domain_overrides), n_signal=nash.n_signal, reference=nash.name)
 
 
 def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     """Rows (one per domain: how many factors of each kind, over every seed; dead latents; the
-    joint R² of the factors that are not held) and a sentence, from the stored, current cells."""
+    median joint R² of the factors that are not held; the factor most often absent) and a
+    sentence, from the stored, current cells."""
     from actlib.results import lookup
 
     rows, totals = [], dict.fromkeys(FACTOR_KINDS, 0)
@@ -154,18 +184,22 @@ def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
         if values is None:
             continue
         counts = dict.fromkeys(FACTOR_KINDS, 0)
-        joint_not_held = []
+        joint_not_held, absent_by_factor = [], np.zeros(len(values["per_seed"][0]["factors"]), dtype=int)
         for row in values["per_seed"]:
-            for kind, joint in zip(row["factors"], row["joint_r2"], strict=True):
+            for j, (kind, joint) in enumerate(zip(row["factors"], row["joint_r2"], strict=True)):
                 counts[kind] += 1
+                absent_by_factor[j] += kind == "absent"
                 if kind != "held":
                     joint_not_held.append(joint)
+        most = int(absent_by_factor.argmax())
         for kind in FACTOR_KINDS:
             totals[kind] += counts[kind]
         worst_diff = max(worst_diff, values["stored_r2_max_diff"] or 0.0)
         rows.append({"domain": domain, **counts,
                      "dead latents": sum(row["dead_latents"] for row in values["per_seed"]),
                      "joint R² of the factors not held": (float(np.median(joint_not_held)) if joint_not_held else None),
+                     "most often absent": (f"s_{most} ({absent_by_factor[most]} of {len(values['per_seed'])} seeds)"
+                                           if absent_by_factor[most] else "none"),
                      "source": f"ours: {cell.name} (the tuned Nash cell's ACF, retrained)"})
     if not rows:
         return rows, "no lost-factor diagnosis is stored yet"
@@ -188,3 +222,33 @@ _MEANING = {
     "absent": "missing from the encoder itself, out of reach of any adapter on frozen latents: that part of the "
               "gap lies in ACF's pretraining",
 }
+
+
+def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
+    """Rows (one per domain: the mean corrected d̄ over the seeds of tuned ACF, of its stored A+T
+    adapter and of the linear oracle) and a sentence with the IQMs over the domains, as Table 4.1
+    aggregates, and the share of the oracle's gain over ACF that A+T realises."""
+    from actlib.metrics import iqm_iqr
+    from actlib.results import load_result, lookup
+
+    rows = []
+    for domain in domains:
+        cell = lost_factors_cell(domain)
+        values = None if cell is None else lookup(cell, "full").values
+        if values is None:
+            continue
+        adapted = load_result(cell.reference)["values"]["variants"]["nash_at"]["per_seed"]
+        rows.append({"domain": domain,
+                     "ACF": float(np.mean([row["corrected_diag"] for row in values["per_seed"]])),
+                     "Nash A+T": float(np.mean([row["corrected"]["diag"] for row in adapted])),
+                     "linear oracle": float(np.mean([row["oracle_corrected_diag"] for row in values["per_seed"]])),
+                     "source": f"ours: {cell.name}, {cell.reference}"})
+    if not rows:
+        return rows, "no oracle is stored yet"
+    iqm = {key: iqm_iqr([row[key] for row in rows])[0] for key in ("ACF", "Nash A+T", "linear oracle")}
+    gain = iqm["linear oracle"] - iqm["ACF"]
+    share = (f"; A+T realises {(iqm['Nash A+T'] - iqm['ACF']) / gain:.0%} of the oracle's gain over ACF"
+             if gain > 0 else "; the oracle gains nothing over ACF")
+    return rows, (f"over {len(rows)} domains the IQM of the corrected d̄ is {iqm['ACF']:.3f} for tuned ACF, "
+                  f"{iqm['Nash A+T']:.3f} with its A+T adapter and {iqm['linear oracle']:.3f} with the linear "
+                  f"oracle" + share)
