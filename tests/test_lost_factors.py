@@ -26,17 +26,19 @@ def test_the_linear_oracle_undoes_an_affine_mixing_exactly():
     rng = np.random.default_rng(0)
     s_fit, s = rng.normal(size=(200, 3)), rng.normal(size=(50, 3))
     mixing, shift = rng.normal(size=(3, 3)), rng.normal(size=3)
-    recovered = lost_factors.linear_oracle(s_fit @ mixing + shift, s_fit, s @ mixing + shift)
-    np.testing.assert_allclose(recovered, s, atol=1e-9)
+    weights, bias = lost_factors.linear_oracle(s_fit @ mixing + shift, s_fit)
+    np.testing.assert_allclose((s @ mixing + shift) @ weights + bias, s, atol=1e-9)
+    np.testing.assert_allclose(weights, np.linalg.inv(mixing), atol=1e-9)
     with pytest.raises(ValueError, match="z_fit"):
-        lost_factors.linear_oracle(s_fit, s_fit[:10], s)
+        lost_factors.linear_oracle(s_fit, s_fit[:10])
 
 
 def test_a_tiny_cell_scores_every_seed_and_factor():
     pretrain = make_cell("dbn_diagonal", "acf", mode="quick", seeds=(0, 1), steps=30, n_train=512, n_eval=256,
                          generator="reference")
     cell = lost_factors.LostFactorsCell(domain="dbn_diagonal", pretrain=pretrain, generator="reference",
-                                        domain_overrides=(), n_signal=256, reference=None)
+                                        domain_overrides=(), n_signal=256, factor_disagreement="K",
+                                        reference=None)
     assert cell.name == "ch4_dbn_diagonal_acf_lost_factors" and cell.seeds == (0, 1)
     values = cell.execute(progress=False)
     again = cell.execute(progress=False)
@@ -46,6 +48,7 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert r2.shape == (4, 4) and joint.shape == (4,) and len(row["latent_std"]) == 4
         assert set(row["factors"]) <= set(lost_factors.FACTOR_KINDS) and len(row["factors"]) == 4
         assert 0.0 <= row["corrected_diag"] <= 1.0 and 0.0 <= row["oracle_corrected_diag"] <= 1.0
+        assert set(row["objective"]) == {"identity", "oracle"} and all(np.isfinite(list(row["objective"].values())))
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 
@@ -56,3 +59,4 @@ def test_the_chapter_s_cells_retrain_the_tuned_nash_cells_pretraining():
         cell, nash = lost_factors.lost_factors_cell(domain), tuned_table_cell(domain)
         assert cell.pretrain == nash.pretrain and cell.generator == nash.generator == "reference"
         assert cell.reference == nash.name and cell.seeds == nash.pretrain.seeds and cell.n_signal == nash.n_signal
+        assert cell.factor_disagreement == nash.adapter_settings("nash_at")["factor_disagreement"]

@@ -26,9 +26,18 @@ to the evaluation latents and scored like every adapter (corrected d̄, Eq. 4.32
 ground truth, so no method can use it; it bounds what a linear adapter on these frozen latents
 could reach, to set against what the A+T adapter's unsupervised objective reaches.
 
+Last, the A+T objective (Eq. 4.31, with the A+T pick's disagreement point) is evaluated on the
+frozen signals of the ``n_signal`` transitions (:func:`actlib.methods.nash_acf.sparsity_signals`,
+as the Nash cell computes them) at three maps: the identity, the oracle's linear part (a constant
+Jacobian), and the adapter the stored Nash cell learned (from its stored utilities). If the
+objective scores the oracle above the learned adapter, the adapter's optimisation stops short of
+a map its own objective prefers; if below, the objective itself prefers maps that are not the
+factors.
+
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
-"latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag"}],
+"latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag",
+"objective": {"identity", "oracle", "adapter", "identity_stored"}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -45,7 +54,7 @@ from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 
 __all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "linear_oracle", "lost_factors_cell",
-           "summarise", "oracle_gap"]
+           "summarise", "oracle_gap", "objective_ranks"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
@@ -74,15 +83,15 @@ def classify_factors(r2, joint_r2, threshold: float) -> list[str]:
     return kinds
 
 
-def linear_oracle(z_fit, s_fit, z) -> np.ndarray:
-    """The supervised affine map from latents to factors, fitted by least squares on
-    ``(z_fit [N, K_z], s_fit [N, K_s])`` and applied to ``z [M, K_z]``: ``[M, K_s]``."""
-    z_fit, s_fit, z = (np.asarray(a, dtype=np.float64) for a in (z_fit, s_fit, z))
-    if z_fit.ndim != 2 or s_fit.ndim != 2 or len(z_fit) != len(s_fit) or z.ndim != 2 or z.shape[1] != z_fit.shape[1]:
-        raise ValueError(f"z_fit [N, K_z], s_fit [N, K_s] and z [M, K_z] expected; got shapes "
-                         f"{z_fit.shape}, {s_fit.shape} and {z.shape}")
-    weights, *_ = np.linalg.lstsq(np.c_[z_fit, np.ones(len(z_fit))], s_fit, rcond=None)
-    return np.c_[z, np.ones(len(z))] @ weights
+def linear_oracle(z_fit, s_fit) -> tuple[np.ndarray, np.ndarray]:
+    """The supervised affine map ``z -> z @ weights + bias`` from latents to factors, fitted by
+    least squares on ``(z_fit [N, K_z], s_fit [N, K_s])``: ``(weights [K_z, K_s], bias [K_s])``.
+    Its Jacobian ``∂s/∂z`` is ``weights.T``."""
+    z_fit, s_fit = (np.asarray(a, dtype=np.float64) for a in (z_fit, s_fit))
+    if z_fit.ndim != 2 or s_fit.ndim != 2 or len(z_fit) != len(s_fit):
+        raise ValueError(f"z_fit [N, K_z] and s_fit [N, K_s] expected; got shapes {z_fit.shape} and {s_fit.shape}")
+    solution, *_ = np.linalg.lstsq(np.c_[z_fit, np.ones(len(z_fit))], s_fit, rcond=None)
+    return solution[:-1], solution[-1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +103,7 @@ class LostFactorsCell(Run):
         pretrain: the Nash cell's pretraining cell (:attr:`actlib.experiments.nash.NashCell.pretrain`).
         generator, domain_overrides, n_signal: the Nash cell's data and the number of training
             transitions its adapters train on (:class:`~actlib.experiments.nash.NashCell`).
+        factor_disagreement: the A+T adapter's ``d_f`` setting in that cell (its pick's).
         reference: the stored Nash cell whose ACF matrices the retrained ones must reproduce
             (None: nothing to compare with, e.g. a test's tiny cell).
     """
@@ -103,6 +113,7 @@ class LostFactorsCell(Run):
     generator: str
     domain_overrides: tuple[tuple[str, float], ...]
     n_signal: int
+    factor_disagreement: str
     reference: str | None
 
     @property
@@ -116,6 +127,7 @@ class LostFactorsCell(Run):
     def as_config(self) -> dict[str, Any]:
         return {"domain": self.domain, "generator": self.generator, "domain_overrides": list(self.domain_overrides),
                 "n_signal": self.n_signal, "oracle": "affine least squares on the n_signal training transitions",
+                "factor_disagreement": self.factor_disagreement,
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
@@ -123,10 +135,16 @@ class LostFactorsCell(Run):
     def budget(self) -> str:
         return f"{len(self.seeds)} seed(s), {self.pretrain.steps} steps"
 
+    def _objective(self, n_actions: int):
+        from actlib.experiments.factorization import n_factors
+
+        return _objective_of(n_factors(self.domain), n_actions, self.factor_disagreement)
+
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Retrain the pretraining, score every seed (module docstring)."""
         from actlib.experiments.factorization import score_latents
         from actlib.experiments.nash_report import HELD_R2
+        from actlib.methods.nash_acf import sparsity_signals
         from actlib.metrics import baseline_r2, r2_matrix
         from actlib.results import load_result
 
@@ -137,8 +155,11 @@ class LostFactorsCell(Run):
         states = np.asarray(trained.evaluation.state)
         baseline = baseline_r2(states, seed=self.pretrain.data_seed)
         subset = trained.train_subset
-        stored = {} if self.reference is None else {
-            row["seed"]: np.asarray(row["r2"]) for row in load_result(self.reference)["values"]["acf"]["per_seed"]}
+        reference = None if self.reference is None else load_result(self.reference)["values"]
+        stored = {} if reference is None else {row["seed"]: np.asarray(row["r2"]) for row in reference["acf"]["per_seed"]}
+        stored_adapters = {} if reference is None else {row["seed"]: row
+                                                        for row in reference["variants"]["nash_at"]["per_seed"]}
+        objective = self._objective(int(trained.method.config.n_actions))
         rows, differences = [], []
         for index, seed in enumerate(self.seeds):
             z = trained.encode(index)
@@ -147,15 +168,52 @@ class LostFactorsCell(Run):
             if seed in stored:
                 differences.append(float(np.abs(r2 - stored[seed]).max()))
             std = z.std(axis=0)
-            oracle = linear_oracle(trained.encode(index, subset.obs), np.asarray(subset.state), z)
+            z_fit = trained.encode(index, subset.obs)
+            weights, bias = linear_oracle(z_fit, np.asarray(subset.state))
+            signals = sparsity_signals(trained.method.energy, trained.seed_params(index), z_fit, subset.action,
+                                       trained.encode(index, subset.next_obs), n_actions=int(trained.method.config.n_actions),
+                                       noop_action=trained.method.config.noop_action)
+            values = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T)}
+            if seed in stored_adapters:  # the learned adapter, and the identity as the Nash cell scored it
+                values["adapter"] = objective(None, None, utilities=stored_adapters[seed]["utilities_after"])
+                values["identity_stored"] = objective(None, None, utilities=stored_adapters[seed]["utilities_before"])
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
                          "corrected_diag": score_latents(z, states, seed=seed, baseline=baseline)["corrected"]["diag"],
-                         "oracle_corrected_diag": score_latents(oracle, states, seed=seed,
-                                                                baseline=baseline)["corrected"]["diag"]})
+                         "oracle_corrected_diag": score_latents(z @ weights + bias, states, seed=seed,
+                                                                baseline=baseline)["corrected"]["diag"],
+                         "objective": values})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
                 "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
+
+
+def _objective_of(n_factors: int, n_actions: int, factor_disagreement: str):
+    """``objective(signals, jacobian, utilities=None) -> float``: the A+T Nash objective (Eq. 4.31)
+    of a map with the constant Jacobian ``jacobian`` [K, K] on ``signals``, or of given players'
+    ``utilities``."""
+    import jax.numpy as jnp
+
+    from actlib.methods.nash_acf import (
+        NashACFConfig,
+        bargaining_objective,
+        player_utilities,
+        pull_back,
+    )
+
+    config = NashACFConfig(n_factors, n_actions, factor_disagreement=factor_disagreement)
+
+    def objective(signals, jacobian, utilities=None) -> float:
+        if utilities is None:
+            jac = jnp.broadcast_to(jnp.asarray(jacobian, jnp.float32), signals.cross_hessian.shape)
+            hessian, delta = pull_back(jac, jac, signals.cross_hessian, signals.score_difference)
+            utilities = player_utilities(hessian, delta, eps=config.hoyer_eps)
+        utilities = {k: jnp.asarray(v) for k, v in utilities.items()}
+        return float(bargaining_objective(utilities, disagreement=config.disagreement, players=config.players,
+                                          objective="nash", log_eps=config.log_eps,
+                                          clip=config.factor_disagreement != "K"))
+
+    return objective
 
 
 def lost_factors_cell(domain: str) -> LostFactorsCell | None:
@@ -167,7 +225,9 @@ def lost_factors_cell(domain: str) -> LostFactorsCell | None:
     if nash is None:
         return None
     return LostFactorsCell(domain=domain, pretrain=nash.pretrain, generator=nash.generator,
-                           domain_overrides=tuple(nash.domain_overrides), n_signal=nash.n_signal, reference=nash.name)
+                           domain_overrides=tuple(nash.domain_overrides), n_signal=nash.n_signal,
+                           factor_disagreement=nash.adapter_settings("nash_at")["factor_disagreement"],
+                           reference=nash.name)
 
 
 def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
@@ -252,3 +312,31 @@ def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     return rows, (f"over {len(rows)} domains the IQM of the corrected d̄ is {iqm['ACF']:.3f} for tuned ACF, "
                   f"{iqm['Nash A+T']:.3f} with its A+T adapter and {iqm['linear oracle']:.3f} with the linear "
                   f"oracle" + share)
+
+
+def objective_ranks(domains: Sequence[str]) -> str:
+    """A sentence: on how many seeds the A+T objective (Eq. 4.31) scores the linear oracle's map
+    above the adapter the Nash cell learned, and above the identity, from the stored cells."""
+    from actlib.results import lookup
+
+    scores, mismatch = [], 0.0
+    for domain in domains:
+        cell = lost_factors_cell(domain)
+        values = None if cell is None else lookup(cell, "full").values
+        if values is None:
+            continue
+        for row in values["per_seed"]:
+            scores.append(row["objective"])
+            mismatch = max(mismatch, abs(row["objective"]["identity"] - row["objective"]["identity_stored"]))
+    if not scores:
+        return "no objective check is stored yet"
+    above_adapter = sum(s["oracle"] > s["adapter"] for s in scores)
+    above_identity = sum(s["oracle"] > s["identity"] for s in scores)
+    adapter_up = sum(s["adapter"] > s["identity"] for s in scores)
+    verdict = ("the adapter's optimisation stops short of maps its own objective prefers"
+               if above_adapter > len(scores) / 2 else
+               "the objective itself prefers maps that are not the factors' (the oracle's), so better optimisation "
+               "alone would not close the gap")
+    return (f"the A+T objective scores the oracle's map above the learned adapter on {above_adapter} of {len(scores)} "
+            f"seeds and above the identity on {above_identity} (the learned adapter is above the identity on "
+            f"{adapter_up}; the identity's objective matches the Nash cells' to within {mismatch:.1e}): {verdict}")
