@@ -48,7 +48,11 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert r2.shape == (4, 4) and joint.shape == (4,) and len(row["latent_std"]) == 4
         assert set(row["factors"]) <= set(lost_factors.FACTOR_KINDS) and len(row["factors"]) == 4
         assert 0.0 <= row["corrected_diag"] <= 1.0 and 0.0 <= row["oracle_corrected_diag"] <= 1.0
-        assert set(row["objective"]) == {"identity", "oracle"} and all(np.isfinite(list(row["objective"].values())))
+        assert set(row["objective"]) == {"K", "K-1"}
+        for scores in row["objective"].values():
+            assert set(scores) == {"identity", "oracle"} and all(np.isfinite(list(scores.values())))
+        # d_f = K never clips a gain, so the smaller disagreement point can only lower the objective
+        assert all(row["objective"]["K-1"][m] < row["objective"]["K"][m] for m in ("identity", "oracle"))
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 

@@ -26,18 +26,22 @@ to the evaluation latents and scored like every adapter (corrected d̄, Eq. 4.32
 ground truth, so no method can use it; it bounds what a linear adapter on these frozen latents
 could reach, to set against what the A+T adapter's unsupervised objective reaches.
 
-Last, the A+T objective (Eq. 4.31, with the A+T pick's disagreement point) is evaluated on the
-frozen signals of the ``n_signal`` transitions (:func:`actlib.methods.nash_acf.sparsity_signals`,
-as the Nash cell computes them) at three maps: the identity, the oracle's linear part (a constant
-Jacobian), and the adapter the stored Nash cell learned (from its stored utilities). If the
-objective scores the oracle above the learned adapter, the adapter's optimisation stops short of
-a map its own objective prefers; if below, the objective itself prefers maps that are not the
-factors.
+Last, the A+T objective (Eq. 4.31) is evaluated on the frozen signals of the ``n_signal``
+transitions (:func:`actlib.methods.nash_acf.sparsity_signals`, as the Nash cell computes them) at
+three maps: the identity, the oracle's linear part (a constant Jacobian), and the adapter the
+stored Nash cell learned (from its stored utilities). If the objective scores the oracle above the
+learned adapter, the adapter's optimisation stops short of a map its own objective prefers; if
+below, the objective itself prefers maps that are not the factors. It is evaluated at both
+disagreement points of :data:`~actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`, whichever the A+T
+pick trained with: with ``d_f = K − 1`` a row or column of the cross-Hessian with all ``K``
+entries non-zero (the lower-triangular and dense graphs have some) has a negative gain, clipped
+to zero, so the true factors' map may sit outside the bargaining set; ``d_f = K`` tests whether
+that alone explains the ranking.
 
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag",
-"objective": {"identity", "oracle", "adapter", "identity_stored"}}],
+"objective": {d_f: {"identity", "oracle", "adapter", "identity_stored"}}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -52,6 +56,7 @@ import numpy as np
 
 from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
+from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
 __all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "linear_oracle", "lost_factors_cell",
            "summarise", "oracle_gap", "objective_ranks"]
@@ -103,7 +108,8 @@ class LostFactorsCell(Run):
         pretrain: the Nash cell's pretraining cell (:attr:`actlib.experiments.nash.NashCell.pretrain`).
         generator, domain_overrides, n_signal: the Nash cell's data and the number of training
             transitions its adapters train on (:class:`~actlib.experiments.nash.NashCell`).
-        factor_disagreement: the A+T adapter's ``d_f`` setting in that cell (its pick's).
+        factor_disagreement: the A+T adapter's ``d_f`` setting in that cell (its pick's); the
+            objective is evaluated at every ``d_f``, this one marks the pick's.
         reference: the stored Nash cell whose ACF matrices the retrained ones must reproduce
             (None: nothing to compare with, e.g. a test's tiny cell).
     """
@@ -127,7 +133,7 @@ class LostFactorsCell(Run):
     def as_config(self) -> dict[str, Any]:
         return {"domain": self.domain, "generator": self.generator, "domain_overrides": list(self.domain_overrides),
                 "n_signal": self.n_signal, "oracle": "affine least squares on the n_signal training transitions",
-                "factor_disagreement": self.factor_disagreement,
+                "factor_disagreement": self.factor_disagreement, "objective_disagreements": list(FACTOR_DISAGREEMENTS),
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
@@ -135,10 +141,10 @@ class LostFactorsCell(Run):
     def budget(self) -> str:
         return f"{len(self.seeds)} seed(s), {self.pretrain.steps} steps"
 
-    def _objective(self, n_actions: int):
+    def _objectives(self, n_actions: int) -> dict[str, Any]:
         from actlib.experiments.factorization import n_factors
 
-        return _objective_of(n_factors(self.domain), n_actions, self.factor_disagreement)
+        return {d_f: _objective_of(n_factors(self.domain), n_actions, d_f) for d_f in FACTOR_DISAGREEMENTS}
 
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Retrain the pretraining, score every seed (module docstring)."""
@@ -159,7 +165,7 @@ class LostFactorsCell(Run):
         stored = {} if reference is None else {row["seed"]: np.asarray(row["r2"]) for row in reference["acf"]["per_seed"]}
         stored_adapters = {} if reference is None else {row["seed"]: row
                                                         for row in reference["variants"]["nash_at"]["per_seed"]}
-        objective = self._objective(int(trained.method.config.n_actions))
+        objectives = self._objectives(int(trained.method.config.n_actions))
         rows, differences = [], []
         for index, seed in enumerate(self.seeds):
             z = trained.encode(index)
@@ -173,10 +179,13 @@ class LostFactorsCell(Run):
             signals = sparsity_signals(trained.method.energy, trained.seed_params(index), z_fit, subset.action,
                                        trained.encode(index, subset.next_obs), n_actions=int(trained.method.config.n_actions),
                                        noop_action=trained.method.config.noop_action)
-            values = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T)}
-            if seed in stored_adapters:  # the learned adapter, and the identity as the Nash cell scored it
-                values["adapter"] = objective(None, None, utilities=stored_adapters[seed]["utilities_after"])
-                values["identity_stored"] = objective(None, None, utilities=stored_adapters[seed]["utilities_before"])
+            values = {}
+            for d_f, objective in objectives.items():
+                values[d_f] = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T)}
+                if seed in stored_adapters:  # the learned adapter, and the identity as the Nash cell scored it
+                    adapter = stored_adapters[seed]
+                    values[d_f]["adapter"] = objective(None, None, utilities=adapter["utilities_after"])
+                    values[d_f]["identity_stored"] = objective(None, None, utilities=adapter["utilities_before"])
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
@@ -190,7 +199,7 @@ class LostFactorsCell(Run):
 
 def _objective_of(n_factors: int, n_actions: int, factor_disagreement: str):
     """``objective(signals, jacobian, utilities=None) -> float``: the A+T Nash objective (Eq. 4.31)
-    of a map with the constant Jacobian ``jacobian`` [K, K] on ``signals``, or of given players'
+    at the disagreement point ``factor_disagreement`` of a map with the constant Jacobian ``jacobian`` [K, K] on ``signals``, or of given players'
     ``utilities``."""
     import jax.numpy as jnp
 
@@ -316,27 +325,42 @@ def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
 
 def objective_ranks(domains: Sequence[str]) -> str:
     """A sentence: on how many seeds the A+T objective (Eq. 4.31) scores the linear oracle's map
-    above the adapter the Nash cell learned, and above the identity, from the stored cells."""
+    above the adapter the Nash cell learned, and above the identity, at each cell's own
+    disagreement point and then at each ``d_f`` of :data:`FACTOR_DISAGREEMENTS` on every cell,
+    from the stored cells."""
     from actlib.results import lookup
 
-    scores, mismatch = [], 0.0
+    own, by_disagreement, mismatch = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}, 0.0
     for domain in domains:
         cell = lost_factors_cell(domain)
         values = None if cell is None else lookup(cell, "full").values
         if values is None:
             continue
         for row in values["per_seed"]:
-            scores.append(row["objective"])
-            mismatch = max(mismatch, abs(row["objective"]["identity"] - row["objective"]["identity_stored"]))
-    if not scores:
+            own.append(row["objective"][cell.factor_disagreement])
+            for d_f, scores in row["objective"].items():
+                by_disagreement[d_f].append(scores)
+                mismatch = max(mismatch, abs(scores["identity"] - scores["identity_stored"]))
+    if not own:
         return "no objective check is stored yet"
-    above_adapter = sum(s["oracle"] > s["adapter"] for s in scores)
-    above_identity = sum(s["oracle"] > s["identity"] for s in scores)
-    adapter_up = sum(s["adapter"] > s["identity"] for s in scores)
+
+    def oracle_above(scores: list[dict[str, float]], than: str) -> int:
+        return sum(s["oracle"] > s[than] for s in scores)
+
+    above_adapter = oracle_above(own, "adapter")
     verdict = ("the adapter's optimisation stops short of maps its own objective prefers"
-               if above_adapter > len(scores) / 2 else
+               if above_adapter > len(own) / 2 else
                "the objective itself prefers maps that are not the factors' (the oracle's), so better optimisation "
                "alone would not close the gap")
-    return (f"the A+T objective scores the oracle's map above the learned adapter on {above_adapter} of {len(scores)} "
-            f"seeds and above the identity on {above_identity} (the learned adapter is above the identity on "
-            f"{adapter_up}; the identity's objective matches the Nash cells' to within {mismatch:.1e}): {verdict}")
+    flips = [d_f for d_f, scores in by_disagreement.items()
+             if (oracle_above(scores, "adapter") > len(scores) / 2) != (above_adapter > len(own) / 2)]
+    lead = ("the disagreement point does not decide it" if not flips else
+            f"the disagreement point decides it: at d_f = {flips[0].replace('-', ' − ')} the ranking turns")
+    fixed = "; ".join(f"with d_f = {d_f.replace('-', ' − ')} on every cell, above the adapter on "
+                      f"{oracle_above(scores, 'adapter')} and above the identity on {oracle_above(scores, 'identity')}"
+                      for d_f, scores in by_disagreement.items())
+    return (f"at each cell's own disagreement point the A+T objective scores the oracle's map above the learned "
+            f"adapter on {above_adapter} of {len(own)} seeds and above the identity on "
+            f"{oracle_above(own, 'identity')} (the learned adapter is above the identity on "
+            f"{sum(s['adapter'] > s['identity'] for s in own)}; the identity's objective matches the Nash cells' to "
+            f"within {mismatch:.1e}): {verdict}; {lead} ({fixed})")
