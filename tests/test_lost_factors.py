@@ -33,6 +33,18 @@ def test_the_linear_oracle_undoes_an_affine_mixing_exactly():
         lost_factors.linear_oracle(s_fit, s_fit[:10])
 
 
+def test_the_best_rescaling_finds_the_scales_a_scale_sensitive_objective_wants():
+    # an objective of the Jacobian's row norms, highest when row i has norm i + 1: a rescaling reaches it
+    jacobian = np.array([[2.0, 0.0], [0.5, 1.0]])
+    target = np.array([1.0, 2.0])
+
+    def objective(_signals, jac):
+        return -float(np.square(np.linalg.norm(jac, axis=1) - target).sum())
+
+    best = lost_factors.best_rescaling(objective, None, jacobian)
+    assert objective(None, jacobian) < best <= 0.0 and best > -1e-6
+
+
 def test_a_tiny_cell_scores_every_seed_and_factor():
     pretrain = make_cell("dbn_diagonal", "acf", mode="quick", seeds=(0, 1), steps=30, n_train=512, n_eval=256,
                          generator="reference")
@@ -50,7 +62,8 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert 0.0 <= row["corrected_diag"] <= 1.0 and 0.0 <= row["oracle_corrected_diag"] <= 1.0
         assert set(row["objective"]) == {"K", "K-1"}
         for scores in row["objective"].values():
-            assert set(scores) == {"identity", "oracle"} and all(np.isfinite(list(scores.values())))
+            assert set(scores) == {"identity", "oracle", "oracle_rescaled"}
+            assert all(np.isfinite(list(scores.values()))) and scores["oracle_rescaled"] >= scores["oracle"]
         # d_f = K never clips a gain, so the smaller disagreement point can only lower the objective
         assert all(row["objective"]["K-1"][m] < row["objective"]["K"][m] for m in ("identity", "oracle"))
         assert row == repeat  # the same seed, data and regressor: the same numbers

@@ -36,12 +36,14 @@ disagreement points of :data:`~actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`, wh
 pick trained with: with ``d_f = K − 1`` a row or column of the cross-Hessian with all ``K``
 entries non-zero (the lower-triangular and dense graphs have some) has a negative gain, clipped
 to zero, so the true factors' map may sit outside the bargaining set; ``d_f = K`` tests whether
-that alone explains the ranking.
+that alone explains the ranking. And since rescaling a map's coordinates leaves its R² unchanged
+but not its Hoyer measures, the oracle is also scored at its best per-coordinate scales
+(:func:`best_rescaling`).
 
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag",
-"objective": {d_f: {"identity", "oracle", "adapter", "identity_stored"}}}],
+"objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter", "identity_stored"}}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -58,8 +60,8 @@ from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
-__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "classify_factors", "linear_oracle", "lost_factors_cell",
-           "summarise", "oracle_gap", "objective_ranks"]
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
+           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
@@ -181,7 +183,8 @@ class LostFactorsCell(Run):
                                        noop_action=trained.method.config.noop_action)
             values = {}
             for d_f, objective in objectives.items():
-                values[d_f] = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T)}
+                values[d_f] = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
+                               "oracle_rescaled": best_rescaling(objective, signals, weights.T)}
                 if seed in stored_adapters:  # the learned adapter, and the identity as the Nash cell scored it
                     adapter = stored_adapters[seed]
                     values[d_f]["adapter"] = objective(None, None, utilities=adapter["utilities_after"])
@@ -195,6 +198,22 @@ class LostFactorsCell(Run):
                          "objective": values})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
                 "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
+
+
+def best_rescaling(objective, signals, jacobian, *, max_evaluations: int = 400) -> float:
+    """The largest ``objective(signals, diag(exp(u)) @ jacobian)`` over per-coordinate log-scales
+    ``u`` [K] (Nelder–Mead from ``u = 0``, so never below the unscaled map's value).
+
+    Rescaling the coordinates of a map leaves every R² (so its corrected d̄) unchanged but not the
+    Hoyer measures of Eq. 4.31's rows and columns; this gives a factor-aligned map its best scales.
+    """
+    from scipy.optimize import minimize
+
+    jacobian = np.asarray(jacobian, dtype=np.float64)
+    start = objective(signals, jacobian)
+    found = minimize(lambda u: -objective(signals, np.exp(u)[:, None] * jacobian), np.zeros(len(jacobian)),
+                     method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4})
+    return max(start, -float(found.fun))
 
 
 def _objective_of(n_factors: int, n_actions: int, factor_disagreement: str):
@@ -325,9 +344,10 @@ def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
 
 def objective_ranks(domains: Sequence[str]) -> str:
     """A sentence: on how many seeds the A+T objective (Eq. 4.31) scores the linear oracle's map
-    above the adapter the Nash cell learned, and above the identity, at each cell's own
-    disagreement point and then at each ``d_f`` of :data:`FACTOR_DISAGREEMENTS` on every cell,
-    from the stored cells."""
+    (as fitted, and at its best scales) above the adapter the Nash cell learned and above the
+    identity, at each cell's own disagreement point and then at each ``d_f`` of
+    :data:`FACTOR_DISAGREEMENTS` on every cell, from the stored cells. The verdict reads the
+    rescaled oracle: the factor-aligned map most favoured by the objective."""
     from actlib.results import lookup
 
     own, by_disagreement, mismatch = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}, 0.0
@@ -344,23 +364,24 @@ def objective_ranks(domains: Sequence[str]) -> str:
     if not own:
         return "no objective check is stored yet"
 
-    def oracle_above(scores: list[dict[str, float]], than: str) -> int:
-        return sum(s["oracle"] > s[than] for s in scores)
+    def above(scores: list[dict[str, float]], better: str, than: str) -> int:
+        return sum(s[better] > s[than] for s in scores)
 
-    above_adapter = oracle_above(own, "adapter")
-    verdict = ("the adapter's optimisation stops short of maps its own objective prefers"
-               if above_adapter > len(own) / 2 else
-               "the objective itself prefers maps that are not the factors' (the oracle's), so better optimisation "
-               "alone would not close the gap")
-    flips = [d_f for d_f, scores in by_disagreement.items()
-             if (oracle_above(scores, "adapter") > len(scores) / 2) != (above_adapter > len(own) / 2)]
+    def prefers_oracle(scores: list[dict[str, float]]) -> bool:
+        return above(scores, "oracle_rescaled", "adapter") > len(scores) / 2
+
+    verdict = ("the adapter's optimisation stops short of maps its own objective prefers" if prefers_oracle(own) else
+               "the objective itself prefers maps that are not the factors' (the oracle's, at any scales), so better "
+               "optimisation alone would not close the gap")
+    flips = [d_f for d_f, scores in by_disagreement.items() if prefers_oracle(scores) != prefers_oracle(own)]
     lead = ("the disagreement point does not decide it" if not flips else
             f"the disagreement point decides it: at d_f = {flips[0].replace('-', ' − ')} the ranking turns")
-    fixed = "; ".join(f"with d_f = {d_f.replace('-', ' − ')} on every cell, above the adapter on "
-                      f"{oracle_above(scores, 'adapter')} and above the identity on {oracle_above(scores, 'identity')}"
-                      for d_f, scores in by_disagreement.items())
+    fixed = "; ".join(f"with d_f = {d_f.replace('-', ' − ')} on every cell, the rescaled oracle is above the adapter "
+                      f"on {above(scores, 'oracle_rescaled', 'adapter')} and above the identity on "
+                      f"{above(scores, 'oracle_rescaled', 'identity')}" for d_f, scores in by_disagreement.items())
     return (f"at each cell's own disagreement point the A+T objective scores the oracle's map above the learned "
-            f"adapter on {above_adapter} of {len(own)} seeds and above the identity on "
-            f"{oracle_above(own, 'identity')} (the learned adapter is above the identity on "
-            f"{sum(s['adapter'] > s['identity'] for s in own)}; the identity's objective matches the Nash cells' to "
-            f"within {mismatch:.1e}): {verdict}; {lead} ({fixed})")
+            f"adapter on {above(own, 'oracle', 'adapter')} of {len(own)} seeds as fitted and on "
+            f"{above(own, 'oracle_rescaled', 'adapter')} at its best scales, and above the identity on "
+            f"{above(own, 'oracle', 'identity')} and {above(own, 'oracle_rescaled', 'identity')} (the learned adapter "
+            f"is above the identity on {above(own, 'adapter', 'identity')}; the identity's objective matches the "
+            f"Nash cells' to within {mismatch:.1e}): {verdict}; {lead} ({fixed})")
