@@ -45,12 +45,32 @@ def test_the_best_rescaling_finds_the_scales_a_scale_sensitive_objective_wants()
     assert objective(None, jacobian) < best <= 0.0 and best > -1e-6
 
 
+def test_eq_4_31_does_not_see_a_relabelling_or_a_common_scale_of_the_coordinates():
+    # every player's Hoyer measure is scale-free and the players are summed, so permuting the map's
+    # outputs or scaling all of them alike leaves the objective unchanged; a per-coordinate scale does not
+    from actlib.methods.nash_acf import SparsitySignals
+
+    rng = np.random.default_rng(1)
+    n, k, a = 64, 3, 4
+    signals = SparsitySignals(z=None, z_next=None, cross_hessian=rng.normal(size=(n, k, k)),
+                              score_difference=rng.normal(size=(n, a - 1, k)))
+    jacobian = rng.normal(size=(k, k))
+    for d_f in ("K", "K-1"):
+        objective = lost_factors._objective_of(k, a, d_f)
+        base = objective(signals, jacobian)
+        assert objective(signals, jacobian[[2, 0, 1]]) == pytest.approx(base, rel=1e-4)
+        assert objective(signals, 3.0 * jacobian) == pytest.approx(base, rel=1e-4)
+        assert objective(signals, np.diag([1.0, 4.0, 0.25]) @ jacobian) != pytest.approx(base, rel=1e-3)
+
+
 def test_a_tiny_cell_scores_every_seed_and_factor():
     pretrain = make_cell("dbn_diagonal", "acf", mode="quick", seeds=(0, 1), steps=30, n_train=512, n_eval=256,
                          generator="reference")
+    adapter = (("action_weight", 1.0), ("adapter_layers", 0), ("adapter_learning_rate", 3e-3),
+               ("factor_disagreement", "K"))
     cell = lost_factors.LostFactorsCell(domain="dbn_diagonal", pretrain=pretrain, generator="reference",
-                                        domain_overrides=(), n_signal=256, factor_disagreement="K",
-                                        reference=None)
+                                        domain_overrides=(), n_signal=256, adapter=adapter, adapter_steps=20,
+                                        adapter_batch_size=64, adapter_hidden=16, reference=None)
     assert cell.name == "ch4_dbn_diagonal_acf_lost_factors" and cell.seeds == (0, 1)
     values = cell.execute(progress=False)
     again = cell.execute(progress=False)
@@ -59,10 +79,10 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         r2, joint = np.asarray(row["r2"]), np.asarray(row["joint_r2"])
         assert r2.shape == (4, 4) and joint.shape == (4,) and len(row["latent_std"]) == 4
         assert set(row["factors"]) <= set(lost_factors.FACTOR_KINDS) and len(row["factors"]) == 4
-        assert 0.0 <= row["corrected_diag"] <= 1.0 and 0.0 <= row["oracle_corrected_diag"] <= 1.0
+        assert all(0.0 <= row[key] <= 1.0 for key in ("corrected_diag", "adapter_corrected_diag", "oracle_corrected_diag"))
         assert set(row["objective"]) == {"K", "K-1"}
         for scores in row["objective"].values():
-            assert set(scores) == {"identity", "oracle", "oracle_rescaled"}
+            assert set(scores) == {"identity", "oracle", "oracle_rescaled", "adapter"}
             assert all(np.isfinite(list(scores.values()))) and scores["oracle_rescaled"] >= scores["oracle"]
         # d_f = K never clips a gain, so the smaller disagreement point can only lower the objective
         assert all(row["objective"]["K-1"][m] < row["objective"]["K"][m] for m in ("identity", "oracle"))
@@ -76,4 +96,7 @@ def test_the_chapter_s_cells_retrain_the_tuned_nash_cells_pretraining():
         cell, nash = lost_factors.lost_factors_cell(domain), tuned_table_cell(domain)
         assert cell.pretrain == nash.pretrain and cell.generator == nash.generator == "reference"
         assert cell.reference == nash.name and cell.seeds == nash.pretrain.seeds and cell.n_signal == nash.n_signal
+        assert dict(cell.adapter) == nash.adapter_settings("nash_at")
         assert cell.factor_disagreement == nash.adapter_settings("nash_at")["factor_disagreement"]
+        assert (cell.adapter_steps, cell.adapter_batch_size, cell.adapter_hidden) == (
+            nash.adapter_steps, nash.adapter_batch_size, nash.adapter_hidden)

@@ -26,10 +26,16 @@ to the evaluation latents and scored like every adapter (corrected d̄, Eq. 4.32
 ground truth, so no method can use it; it bounds what a linear adapter on these frozen latents
 could reach, to set against what the A+T adapter's unsupervised objective reaches.
 
+It also trains the Nash cell's A+T adapter (Algorithm 2's phase 2, the cell's own settings) on the
+retrained encoders, so that every number of a seed comes from one pretraining: training is
+deterministic on one machine, but not across CPU models (XLA's kernels round differently, and
+3,000 steps amplify it), so the stored Nash cell's adapter need not match encoders retrained on
+another machine; ``stored_r2_max_diff`` says how far the retrained ones are from the stored ones.
+
 Last, the A+T objective (Eq. 4.31) is evaluated on the frozen signals of the ``n_signal``
 transitions (:func:`actlib.methods.nash_acf.sparsity_signals`, as the Nash cell computes them) at
-three maps: the identity, the oracle's linear part (a constant Jacobian), and the adapter the
-stored Nash cell learned (from its stored utilities). If the objective scores the oracle above the
+three maps: the identity, the oracle's linear part (a constant Jacobian), and the retrained A+T
+adapter. If the objective scores the oracle above the
 learned adapter, the adapter's optimisation stops short of a map its own objective prefers; if
 below, the objective itself prefers maps that are not the factors. It is evaluated at both
 disagreement points of :data:`~actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`, whichever the A+T
@@ -42,8 +48,8 @@ but not its Hoyer measures, the oracle is also scored at its best per-coordinate
 
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
-"latent_std", "dead_latents", "factors", "corrected_diag", "oracle_corrected_diag",
-"objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter", "identity_stored"}}}],
+"latent_std", "dead_latents", "factors", "corrected_diag", "adapter_corrected_diag",
+"oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter"}}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -110,9 +116,11 @@ class LostFactorsCell(Run):
         pretrain: the Nash cell's pretraining cell (:attr:`actlib.experiments.nash.NashCell.pretrain`).
         generator, domain_overrides, n_signal: the Nash cell's data and the number of training
             transitions its adapters train on (:class:`~actlib.experiments.nash.NashCell`).
-        factor_disagreement: the A+T adapter's ``d_f`` setting in that cell (its pick's); the
-            objective is evaluated at every ``d_f``, this one marks the pick's.
-        reference: the stored Nash cell whose ACF matrices the retrained ones must reproduce
+        adapter: the Nash cell's A+T adapter settings
+            (:meth:`~actlib.experiments.nash.NashCell.adapter_settings`) as sorted items;
+            its ``factor_disagreement`` marks the pick's ``d_f`` (the objective is evaluated at every one).
+        adapter_steps, adapter_batch_size, adapter_hidden: the Nash cell's adapter budget and width.
+        reference: the stored Nash cell whose ACF matrices the retrained ones are compared with
             (None: nothing to compare with, e.g. a test's tiny cell).
     """
 
@@ -121,8 +129,16 @@ class LostFactorsCell(Run):
     generator: str
     domain_overrides: tuple[tuple[str, float], ...]
     n_signal: int
-    factor_disagreement: str
+    adapter: tuple[tuple[str, Any], ...]
+    adapter_steps: int
+    adapter_batch_size: int
+    adapter_hidden: int
     reference: str | None
+
+    @property
+    def factor_disagreement(self) -> str:
+        """The A+T pick's ``d_f`` setting."""
+        return dict(self.adapter)["factor_disagreement"]
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -135,13 +151,15 @@ class LostFactorsCell(Run):
     def as_config(self) -> dict[str, Any]:
         return {"domain": self.domain, "generator": self.generator, "domain_overrides": list(self.domain_overrides),
                 "n_signal": self.n_signal, "oracle": "affine least squares on the n_signal training transitions",
-                "factor_disagreement": self.factor_disagreement, "objective_disagreements": list(FACTOR_DISAGREEMENTS),
+                "adapter": dict(self.adapter), "adapter_steps": self.adapter_steps,
+                "adapter_batch_size": self.adapter_batch_size, "adapter_hidden": self.adapter_hidden,
+                "objective_disagreements": list(FACTOR_DISAGREEMENTS),
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
     @property
     def budget(self) -> str:
-        return f"{len(self.seeds)} seed(s), {self.pretrain.steps} steps"
+        return f"{len(self.seeds)} seed(s), {self.pretrain.steps} + {self.adapter_steps} adapter steps"
 
     def _objectives(self, n_actions: int) -> dict[str, Any]:
         from actlib.experiments.factorization import n_factors
@@ -151,6 +169,7 @@ class LostFactorsCell(Run):
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Retrain the pretraining, score every seed (module docstring)."""
         from actlib.experiments.factorization import score_latents
+        from actlib.experiments.nash import train_adapter
         from actlib.experiments.nash_report import HELD_R2
         from actlib.methods.nash_acf import sparsity_signals
         from actlib.metrics import baseline_r2, r2_matrix
@@ -165,9 +184,8 @@ class LostFactorsCell(Run):
         subset = trained.train_subset
         reference = None if self.reference is None else load_result(self.reference)["values"]
         stored = {} if reference is None else {row["seed"]: np.asarray(row["r2"]) for row in reference["acf"]["per_seed"]}
-        stored_adapters = {} if reference is None else {row["seed"]: row
-                                                        for row in reference["variants"]["nash_at"]["per_seed"]}
-        objectives = self._objectives(int(trained.method.config.n_actions))
+        n_actions = int(trained.method.config.n_actions)
+        objectives = self._objectives(n_actions)
         rows, differences = [], []
         for index, seed in enumerate(self.seeds):
             z = trained.encode(index)
@@ -179,20 +197,24 @@ class LostFactorsCell(Run):
             z_fit = trained.encode(index, subset.obs)
             weights, bias = linear_oracle(z_fit, np.asarray(subset.state))
             signals = sparsity_signals(trained.method.energy, trained.seed_params(index), z_fit, subset.action,
-                                       trained.encode(index, subset.next_obs), n_actions=int(trained.method.config.n_actions),
+                                       trained.encode(index, subset.next_obs), n_actions=n_actions,
                                        noop_action=trained.method.config.noop_action)
-            values = {}
-            for d_f, objective in objectives.items():
-                values[d_f] = {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
-                               "oracle_rescaled": best_rescaling(objective, signals, weights.T)}
-                if seed in stored_adapters:  # the learned adapter, and the identity as the Nash cell scored it
-                    adapter = stored_adapters[seed]
-                    values[d_f]["adapter"] = objective(None, None, utilities=adapter["utilities_after"])
-                    values[d_f]["identity_stored"] = objective(None, None, utilities=adapter["utilities_before"])
+            method, fitted = train_adapter("nash_at", signals, n_factors=z.shape[1], n_actions=n_actions,
+                                           steps=self.adapter_steps, batch_size=self.adapter_batch_size,
+                                           hidden=self.adapter_hidden, seed=seed, progress=progress,
+                                           desc=f"nash_at on {self.domain} (seed {seed})", **dict(self.adapter))
+            utilities = method.utilities(fitted.params, signals)
+            values = {d_f: {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
+                            "oracle_rescaled": best_rescaling(objective, signals, weights.T),
+                            "adapter": objective(None, None, utilities=utilities)}
+                      for d_f, objective in objectives.items()}
+            adapted = np.asarray(method.adapt(fitted.params, z))
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
                          "corrected_diag": score_latents(z, states, seed=seed, baseline=baseline)["corrected"]["diag"],
+                         "adapter_corrected_diag": score_latents(adapted, states, seed=seed,
+                                                                 baseline=baseline)["corrected"]["diag"],
                          "oracle_corrected_diag": score_latents(z @ weights + bias, states, seed=seed,
                                                                 baseline=baseline)["corrected"]["diag"],
                          "objective": values})
@@ -254,8 +276,9 @@ def lost_factors_cell(domain: str) -> LostFactorsCell | None:
         return None
     return LostFactorsCell(domain=domain, pretrain=nash.pretrain, generator=nash.generator,
                            domain_overrides=tuple(nash.domain_overrides), n_signal=nash.n_signal,
-                           factor_disagreement=nash.adapter_settings("nash_at")["factor_disagreement"],
-                           reference=nash.name)
+                           adapter=tuple(sorted(nash.adapter_settings("nash_at").items())),
+                           adapter_steps=nash.adapter_steps, adapter_batch_size=nash.adapter_batch_size,
+                           adapter_hidden=nash.adapter_hidden, reference=nash.name)
 
 
 def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
@@ -300,8 +323,20 @@ def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     sentence = (f"of the {n} (seed, factor) pairs of {len(rows)} domains, {totals['held']} are held by one latent, "
                 f"{totals['split']} split over several, {totals['mixed']} mixed (no latent alone, but all together "
                 f"explain them) and {totals['absent']} absent (not even all the latents together explain them); "
-                f"the retrained encoders reproduce the stored R² matrices to within {worst_diff:.3f}; {conclusion}")
+                f"the retrained encoders {_reproduction(worst_diff)}; {conclusion}")
     return rows, sentence
+
+
+#: Largest R² entry difference between retrained and stored encoders read as "the same encoders".
+SAME_ENCODERS_R2 = 0.01
+
+
+def _reproduction(worst_diff: float) -> str:
+    if worst_diff <= SAME_ENCODERS_R2:
+        return f"reproduce the stored R² matrices to within {worst_diff:.3f}"
+    return (f"differ from the stored ones by up to {worst_diff:.2f} in an R² entry (training is deterministic on "
+            f"one machine, not across CPU models), so these counts describe the retrained encoders, each seed's "
+            f"numbers all from one pretraining")
 
 
 _MEANING = {
@@ -313,11 +348,11 @@ _MEANING = {
 
 
 def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
-    """Rows (one per domain: the mean corrected d̄ over the seeds of tuned ACF, of its stored A+T
-    adapter and of the linear oracle) and a sentence with the IQMs over the domains, as Table 4.1
+    """Rows (one per domain: the mean corrected d̄ over the seeds of tuned ACF, of its A+T adapter
+    and of the linear oracle, all on the cell's retrained encoders) and a sentence with the IQMs over the domains, as Table 4.1
     aggregates, and the share of the oracle's gain over ACF that A+T realises."""
     from actlib.metrics import iqm_iqr
-    from actlib.results import load_result, lookup
+    from actlib.results import lookup
 
     rows = []
     for domain in domains:
@@ -325,12 +360,11 @@ def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
         values = None if cell is None else lookup(cell, "full").values
         if values is None:
             continue
-        adapted = load_result(cell.reference)["values"]["variants"]["nash_at"]["per_seed"]
-        rows.append({"domain": domain,
-                     "ACF": float(np.mean([row["corrected_diag"] for row in values["per_seed"]])),
-                     "Nash A+T": float(np.mean([row["corrected"]["diag"] for row in adapted])),
-                     "linear oracle": float(np.mean([row["oracle_corrected_diag"] for row in values["per_seed"]])),
-                     "source": f"ours: {cell.name}, {cell.reference}"})
+        mean = {key: float(np.mean([row[key] for row in values["per_seed"]]))
+                for key in ("corrected_diag", "adapter_corrected_diag", "oracle_corrected_diag")}
+        rows.append({"domain": domain, "ACF": mean["corrected_diag"], "Nash A+T": mean["adapter_corrected_diag"],
+                     "linear oracle": mean["oracle_corrected_diag"],
+                     "source": f"ours: {cell.name} (retrained {cell.reference})"})
     if not rows:
         return rows, "no oracle is stored yet"
     iqm = {key: iqm_iqr([row[key] for row in rows])[0] for key in ("ACF", "Nash A+T", "linear oracle")}
@@ -350,7 +384,7 @@ def objective_ranks(domains: Sequence[str]) -> str:
     rescaled oracle: the factor-aligned map most favoured by the objective."""
     from actlib.results import lookup
 
-    own, by_disagreement, mismatch = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}, 0.0
+    own, by_disagreement = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}
     for domain in domains:
         cell = lost_factors_cell(domain)
         values = None if cell is None else lookup(cell, "full").values
@@ -360,7 +394,6 @@ def objective_ranks(domains: Sequence[str]) -> str:
             own.append(row["objective"][cell.factor_disagreement])
             for d_f, scores in row["objective"].items():
                 by_disagreement[d_f].append(scores)
-                mismatch = max(mismatch, abs(scores["identity"] - scores["identity_stored"]))
     if not own:
         return "no objective check is stored yet"
 
@@ -383,5 +416,4 @@ def objective_ranks(domains: Sequence[str]) -> str:
             f"adapter on {above(own, 'oracle', 'adapter')} of {len(own)} seeds as fitted and on "
             f"{above(own, 'oracle_rescaled', 'adapter')} at its best scales, and above the identity on "
             f"{above(own, 'oracle', 'identity')} and {above(own, 'oracle_rescaled', 'identity')} (the learned adapter "
-            f"is above the identity on {above(own, 'adapter', 'identity')}; the identity's objective matches the "
-            f"Nash cells' to within {mismatch:.1e}): {verdict}; {lead} ({fixed})")
+            f"is above the identity on {above(own, 'adapter', 'identity')}): {verdict}; {lead} ({fixed})")
