@@ -86,6 +86,9 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
             assert all(np.isfinite(list(scores.values()))) and scores["oracle_rescaled"] >= scores["oracle"]
         # d_f = K never clips a gain, so the smaller disagreement point can only lower the objective
         assert all(row["objective"]["K-1"][m] < row["objective"]["K"][m] for m in ("identity", "oracle"))
+        longer = row["longer_adapter"]
+        assert longer["steps"] == lost_factors.LONGER_ADAPTER * 20 and 0.0 <= longer["corrected_diag"] <= 1.0
+        assert set(longer["objective"]) == {"K", "K-1"} and all(np.isfinite(list(longer["objective"].values())))
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 

@@ -42,14 +42,16 @@ disagreement points of :data:`~actlib.methods.nash_acf.FACTOR_DISAGREEMENTS`, wh
 pick trained with: with ``d_f = K − 1`` a row or column of the cross-Hessian with all ``K``
 entries non-zero (the lower-triangular and dense graphs have some) has a negative gain, clipped
 to zero, so the true factors' map may sit outside the bargaining set; ``d_f = K`` tests whether
-that alone explains the ranking. And since rescaling a map's coordinates leaves its R² unchanged
+that alone explains the ranking. The adapter is also trained :data:`LONGER_ADAPTER` times longer
+from the identity, to see whether more steps reach what the objective prefers. And since rescaling a map's coordinates leaves its R² unchanged
 but not its Hoyer measures, the oracle is also scored at its best per-coordinate scales
 (:func:`best_rescaling`).
 
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "adapter_corrected_diag",
-"oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter"}}}],
+"oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter"}},
+"longer_adapter": {"steps", "corrected_diag", "objective": {d_f}}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -66,12 +68,15 @@ from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
-__all__ = ["DEAD_STD", "FACTOR_KINDS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
-           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks"]
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
+           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
 DEAD_STD = 0.05
+#: The second A+T adapter run trains this many times the Nash cell's adapter steps: does more
+#: optimisation reach the maps the objective prefers?
+LONGER_ADAPTER = 4
 #: What becomes of each factor, from the per-latent and joint R² (:func:`classify_factors`).
 FACTOR_KINDS = ("held", "split", "mixed", "absent")
 
@@ -153,7 +158,7 @@ class LostFactorsCell(Run):
                 "n_signal": self.n_signal, "oracle": "affine least squares on the n_signal training transitions",
                 "adapter": dict(self.adapter), "adapter_steps": self.adapter_steps,
                 "adapter_batch_size": self.adapter_batch_size, "adapter_hidden": self.adapter_hidden,
-                "objective_disagreements": list(FACTOR_DISAGREEMENTS),
+                "objective_disagreements": list(FACTOR_DISAGREEMENTS), "longer_adapter": LONGER_ADAPTER,
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
@@ -166,10 +171,25 @@ class LostFactorsCell(Run):
 
         return {d_f: _objective_of(n_factors(self.domain), n_actions, d_f) for d_f in FACTOR_DISAGREEMENTS}
 
+    def _scored_adapter(self, steps: int, *, signals, z, seed: int, states, baseline, objectives, n_actions: int,
+                        progress: bool) -> tuple[dict[str, float], float]:
+        """The A+T adapter trained ``steps`` steps on ``signals``: its objective at every ``d_f`` of
+        ``objectives`` and the corrected d̄ of the adapted evaluation latents ``z``."""
+        from actlib.experiments.factorization import score_latents
+        from actlib.experiments.nash import train_adapter
+
+        method, fitted = train_adapter("nash_at", signals, n_factors=z.shape[1], n_actions=n_actions, steps=steps,
+                                       batch_size=self.adapter_batch_size, hidden=self.adapter_hidden, seed=seed,
+                                       progress=progress, desc=f"nash_at on {self.domain} (seed {seed}, {steps} steps)",
+                                       **dict(self.adapter))
+        utilities = method.utilities(fitted.params, signals)
+        adapted = np.asarray(method.adapt(fitted.params, z))
+        return ({d_f: objective(None, None, utilities=utilities) for d_f, objective in objectives.items()},
+                score_latents(adapted, states, seed=seed, baseline=baseline)["corrected"]["diag"])
+
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Retrain the pretraining, score every seed (module docstring)."""
         from actlib.experiments.factorization import score_latents
-        from actlib.experiments.nash import train_adapter
         from actlib.experiments.nash_report import HELD_R2
         from actlib.methods.nash_acf import sparsity_signals
         from actlib.metrics import baseline_r2, r2_matrix
@@ -199,22 +219,21 @@ class LostFactorsCell(Run):
             signals = sparsity_signals(trained.method.energy, trained.seed_params(index), z_fit, subset.action,
                                        trained.encode(index, subset.next_obs), n_actions=n_actions,
                                        noop_action=trained.method.config.noop_action)
-            method, fitted = train_adapter("nash_at", signals, n_factors=z.shape[1], n_actions=n_actions,
-                                           steps=self.adapter_steps, batch_size=self.adapter_batch_size,
-                                           hidden=self.adapter_hidden, seed=seed, progress=progress,
-                                           desc=f"nash_at on {self.domain} (seed {seed})", **dict(self.adapter))
-            utilities = method.utilities(fitted.params, signals)
+            scored = dict(signals=signals, z=z, seed=seed, states=states, baseline=baseline, objectives=objectives,
+                          n_actions=n_actions, progress=progress)
+            adapter_objective, adapter_diag = self._scored_adapter(self.adapter_steps, **scored)
+            longer_objective, longer_diag = self._scored_adapter(LONGER_ADAPTER * self.adapter_steps, **scored)
             values = {d_f: {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
                             "oracle_rescaled": best_rescaling(objective, signals, weights.T),
-                            "adapter": objective(None, None, utilities=utilities)}
+                            "adapter": adapter_objective[d_f]}
                       for d_f, objective in objectives.items()}
-            adapted = np.asarray(method.adapt(fitted.params, z))
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
                          "corrected_diag": score_latents(z, states, seed=seed, baseline=baseline)["corrected"]["diag"],
-                         "adapter_corrected_diag": score_latents(adapted, states, seed=seed,
-                                                                 baseline=baseline)["corrected"]["diag"],
+                         "adapter_corrected_diag": adapter_diag,
+                         "longer_adapter": {"steps": LONGER_ADAPTER * self.adapter_steps, "corrected_diag": longer_diag,
+                                            "objective": longer_objective},
                          "oracle_corrected_diag": score_latents(z @ weights + bias, states, seed=seed,
                                                                 baseline=baseline)["corrected"]["diag"],
                          "objective": values})
@@ -417,3 +436,36 @@ def objective_ranks(domains: Sequence[str]) -> str:
             f"{above(own, 'oracle_rescaled', 'adapter')} at its best scales, and above the identity on "
             f"{above(own, 'oracle', 'identity')} and {above(own, 'oracle_rescaled', 'identity')} (the learned adapter "
             f"is above the identity on {above(own, 'adapter', 'identity')}): {verdict}; {lead} ({fixed})")
+
+
+def longer_training(domains: Sequence[str]) -> str:
+    """A sentence: what :data:`LONGER_ADAPTER` times the adapter steps does to the A+T objective
+    (at each cell's own ``d_f``) and to the corrected d̄, against the oracle at its best scales,
+    from the stored cells."""
+    from actlib.metrics import iqm_iqr
+    from actlib.results import lookup
+
+    rises, beats_oracle, changes, n = 0, 0, [], 0
+    for domain in domains:
+        cell = lost_factors_cell(domain)
+        values = None if cell is None else lookup(cell, "full").values
+        if values is None:
+            continue
+        for row in values["per_seed"]:
+            own = row["objective"][cell.factor_disagreement]
+            longer = row["longer_adapter"]["objective"][cell.factor_disagreement]
+            rises += longer > own["adapter"]
+            beats_oracle += longer > own["oracle_rescaled"]
+            changes.append(row["longer_adapter"]["corrected_diag"] - row["adapter_corrected_diag"])
+            n += 1
+    if not n:
+        return "no longer adapter run is stored yet"
+    median = float(np.median(changes))
+    verdict = ("so the budget is part of the shortfall" if median > 0.01 and beats_oracle > n / 2 else
+               "but the maps it finds are not the factors' and d̄ does not follow" if beats_oracle > n / 2 else
+               "so more steps of the same optimisation do not reach the oracle's maps: the adapter stops in a "
+               "worse local optimum of its objective, and its start (the identity) or its optimiser, not its "
+               "budget, is what falls short")
+    return (f"trained {LONGER_ADAPTER}× longer, the adapter raises its objective on {rises} of {n} seeds and passes the "
+            f"rescaled oracle's on {beats_oracle}; its corrected d̄ changes by a median of {median:+.3f} "
+            f"(IQM {iqm_iqr(changes)[0]:+.3f}), {verdict}")
