@@ -300,19 +300,25 @@ def lost_factors_cell(domain: str) -> LostFactorsCell | None:
                            adapter_hidden=nash.adapter_hidden, reference=nash.name)
 
 
+def _stored_cells(domains: Sequence[str]):
+    """``(cell, values)`` for each of ``domains`` whose lost-factor cell is stored and
+    current in full mode (a domain whose searches still run, or whose cell is not stored, is skipped)."""
+    from actlib.results import lookup
+
+    for domain in domains:
+        cell = lost_factors_cell(domain)
+        values = None if cell is None else lookup(cell, "full").values
+        if values is not None:
+            yield cell, values
+
+
 def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     """Rows (one per domain: how many factors of each kind, over every seed; dead latents; the
     median joint R² of the factors that are not held; the factor most often absent) and a
     sentence, from the stored, current cells."""
-    from actlib.results import lookup
-
     rows, totals = [], dict.fromkeys(FACTOR_KINDS, 0)
     worst_diff = 0.0
-    for domain in domains:
-        cell = lost_factors_cell(domain)
-        values = None if cell is None else lookup(cell, "full").values
-        if values is None:
-            continue
+    for cell, values in _stored_cells(domains):
         counts = dict.fromkeys(FACTOR_KINDS, 0)
         joint_not_held, absent_by_factor = [], np.zeros(len(values["per_seed"][0]["factors"]), dtype=int)
         for row in values["per_seed"]:
@@ -325,7 +331,7 @@ def summarise(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
         for kind in FACTOR_KINDS:
             totals[kind] += counts[kind]
         worst_diff = max(worst_diff, values["stored_r2_max_diff"] or 0.0)
-        rows.append({"domain": domain, **counts,
+        rows.append({"domain": cell.domain, **counts,
                      "dead latents": sum(row["dead_latents"] for row in values["per_seed"]),
                      "joint R² of the factors not held": (float(np.median(joint_not_held)) if joint_not_held else None),
                      "most often absent": (f"s_{most} ({absent_by_factor[most]} of {len(values['per_seed'])} seeds)"
@@ -368,20 +374,16 @@ _MEANING = {
 
 def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
     """Rows (one per domain: the mean corrected d̄ over the seeds of tuned ACF, of its A+T adapter
-    and of the linear oracle, all on the cell's retrained encoders) and a sentence with the IQMs over the domains, as Table 4.1
+    and of the linear oracle, all on the cell's retrained encoders) and a sentence with the IQMs
+    over the domains, as Table 4.1
     aggregates, and the share of the oracle's gain over ACF that A+T realises."""
     from actlib.metrics import iqm_iqr
-    from actlib.results import lookup
 
     rows = []
-    for domain in domains:
-        cell = lost_factors_cell(domain)
-        values = None if cell is None else lookup(cell, "full").values
-        if values is None:
-            continue
+    for cell, values in _stored_cells(domains):
         mean = {key: float(np.mean([row[key] for row in values["per_seed"]]))
                 for key in ("corrected_diag", "adapter_corrected_diag", "oracle_corrected_diag")}
-        rows.append({"domain": domain, "ACF": mean["corrected_diag"], "Nash A+T": mean["adapter_corrected_diag"],
+        rows.append({"domain": cell.domain, "ACF": mean["corrected_diag"], "Nash A+T": mean["adapter_corrected_diag"],
                      "linear oracle": mean["oracle_corrected_diag"],
                      "source": f"ours: {cell.name} (retrained {cell.reference})"})
     if not rows:
@@ -401,14 +403,8 @@ def objective_ranks(domains: Sequence[str]) -> str:
     identity, at each cell's own disagreement point and then at each ``d_f`` of
     :data:`FACTOR_DISAGREEMENTS` on every cell, from the stored cells. The verdict reads the
     rescaled oracle: the factor-aligned map most favoured by the objective."""
-    from actlib.results import lookup
-
     own, by_disagreement = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}
-    for domain in domains:
-        cell = lost_factors_cell(domain)
-        values = None if cell is None else lookup(cell, "full").values
-        if values is None:
-            continue
+    for cell, values in _stored_cells(domains):
         for row in values["per_seed"]:
             own.append(row["objective"][cell.factor_disagreement])
             for d_f, scores in row["objective"].items():
@@ -443,14 +439,9 @@ def longer_training(domains: Sequence[str]) -> str:
     (at each cell's own ``d_f``) and to the corrected d̄, against the oracle at its best scales,
     from the stored cells."""
     from actlib.metrics import iqm_iqr
-    from actlib.results import lookup
 
     rises, beats_oracle, changes, n = 0, 0, [], 0
-    for domain in domains:
-        cell = lost_factors_cell(domain)
-        values = None if cell is None else lookup(cell, "full").values
-        if values is None:
-            continue
+    for cell, values in _stored_cells(domains):
         for row in values["per_seed"]:
             own = row["objective"][cell.factor_disagreement]
             longer = row["longer_adapter"]["objective"][cell.factor_disagreement]
