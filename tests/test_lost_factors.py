@@ -41,8 +41,14 @@ def test_the_best_rescaling_finds_the_scales_a_scale_sensitive_objective_wants()
     def objective(_signals, jac):
         return -float(np.square(np.linalg.norm(jac, axis=1) - target).sum())
 
-    best = lost_factors.best_rescaling(objective, None, jacobian)
+    best, log_scales = lost_factors.best_rescaling(objective, None, jacobian)
     assert objective(None, jacobian) < best <= 0.0 and best > -1e-6
+    assert best == pytest.approx(objective(None, np.exp(log_scales)[:, None] * jacobian))
+    # a target beyond the bound is reached only up to it
+    far = np.array([1.0, 1e3])
+    _, bounded = lost_factors.best_rescaling(lambda _s, jac: -float(np.square(np.linalg.norm(jac, axis=1) - far).sum()),
+                                             None, jacobian)
+    assert np.all(np.abs(bounded) <= lost_factors.LOG_SCALE_BOUND + 1e-9)
 
 
 def test_eq_4_31_does_not_see_a_relabelling_or_a_common_scale_of_the_coordinates():
@@ -89,6 +95,13 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         longer = row["longer_adapter"]
         assert longer["steps"] == lost_factors.LONGER_ADAPTER * 20 and 0.0 <= longer["corrected_diag"] <= 1.0
         assert set(longer["objective"]) == {"K", "K-1"} and all(np.isfinite(list(longer["objective"].values())))
+        assert len(row["oracle_log_scales"]) == 4
+        assert all(abs(u) <= lost_factors.LOG_SCALE_BOUND + 1e-9 for u in row["oracle_log_scales"])
+        started = row["oracle_start"]
+        assert started["start_objective"] == row["objective"]["K"]["oracle_rescaled"]
+        assert 0.0 <= started["corrected_diag"] <= 1.0 and set(started["objective"]) == {"K", "K-1"}
+        assert len(row["restarts"]) == lost_factors.RESTARTS
+        assert all(0.0 <= r["corrected_diag"] <= 1.0 and set(r["objective"]) == {"K", "K-1"} for r in row["restarts"])
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 
@@ -103,3 +116,11 @@ def test_the_chapter_s_cells_retrain_the_tuned_nash_cells_pretraining():
         assert cell.factor_disagreement == nash.adapter_settings("nash_at")["factor_disagreement"]
         assert (cell.adapter_steps, cell.adapter_batch_size, cell.adapter_hidden) == (
             nash.adapter_steps, nash.adapter_batch_size, nash.adapter_hidden)
+
+
+def test_random_rotations_are_orthogonal_distinct_and_reproducible():
+    rotations = lost_factors._random_rotations(4, 3, seed=5)
+    for q in rotations:
+        np.testing.assert_allclose(q @ q.T, np.eye(4), atol=1e-12)
+    assert not np.allclose(rotations[0], rotations[1])
+    np.testing.assert_array_equal(rotations[2], lost_factors._random_rotations(4, 3, seed=5)[2])

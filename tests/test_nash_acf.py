@@ -212,3 +212,22 @@ def test_bijective_adapter_jacobians_and_inverse(layers):
                                factor_disagreement=kind)
         loss, _ = nash_acf(config).loss(phi, signals, None)
         assert np.isfinite(float(loss))
+
+
+def test_an_adapter_started_at_any_invertible_matrix_applies_it_up_to_a_signed_relabelling():
+    from actlib.nn import starting_at
+
+    adapter = CouplingAdapter(4, n_layers=2, hidden=8)
+    params = adapter.init(jax.random.PRNGKey(0), jnp.zeros((1, 4)))
+    z = np.random.default_rng(1).normal(size=(6, 4)).astype(np.float32)
+    # a matrix with a zero leading minor and a negative determinant: no LU without pivoting or flips
+    matrix = np.array([[0.0, 1.0, 0.0, 0.0], [2.0, 0.0, 0.5, 0.0], [0.0, 0.0, 0.0, -1.5], [0.3, 0.0, 1.0, 0.2]])
+    mapped = np.asarray(adapter.apply(starting_at(params, matrix), z))
+    expected = z @ matrix.T
+    # every output coordinate is one of the matrix's rows, each used once, up to its sign
+    match = np.abs(np.abs(mapped[:, :, None]) - np.abs(expected[:, None, :])).max(axis=0) < 1e-5
+    assert (match.sum(axis=0) == 1).all() and (match.sum(axis=1) == 1).all()
+    with pytest.raises(ValueError, match="singular"):
+        starting_at(params, np.ones((4, 4)))
+    with pytest.raises(ValueError, match="matrix must be"):
+        starting_at(params, np.eye(3))

@@ -45,13 +45,25 @@ to zero, so the true factors' map may sit outside the bargaining set; ``d_f = K`
 that alone explains the ranking. The adapter is also trained :data:`LONGER_ADAPTER` times longer
 from the identity, to see whether more steps reach what the objective prefers. And since rescaling a map's coordinates leaves its R² unchanged
 but not its Hoyer measures, the oracle is also scored at its best per-coordinate scales
-(:func:`best_rescaling`).
+(:func:`best_rescaling`, log-scales within ±:data:`LOG_SCALE_BOUND`).
+
+Two more starts of the same adapter training tell a bad start from a bad objective:
+
+* **from the oracle**: the linear layer starts at the oracle's map at its best scales (for the
+  pick's ``d_f``; :func:`actlib.nn.starting_at`). If training keeps it there (d̄ near the
+  oracle's), the objective holds the factors as a local optimum the identity start does not reach;
+  if it walks away, the objective's ascent leads off the factors even from them.
+* **from random rotations**: :data:`RESTARTS` random orthogonal matrices. Picking, among these and
+  the identity start, the run whose objective is highest on the training signals is a method any
+  user can run (no ground truth); its d̄ says whether restarts would help.
 
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "adapter_corrected_diag",
 "oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter"}},
-"longer_adapter": {"steps", "corrected_diag", "objective": {d_f}}}],
+"oracle_log_scales", "longer_adapter": {"steps", "corrected_diag", "objective": {d_f}},
+"oracle_start": {"start_objective", "objective": {d_f}, "corrected_diag"},
+"restarts": [{"objective": {d_f}, "corrected_diag"}]}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -68,7 +80,7 @@ from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
-__all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LOG_SCALE_BOUND", "RESTARTS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
            "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
@@ -77,6 +89,11 @@ DEAD_STD = 0.05
 #: The second A+T adapter run trains this many times the Nash cell's adapter steps: does more
 #: optimisation reach the maps the objective prefers?
 LONGER_ADAPTER = 4
+#: :func:`best_rescaling` searches log-scales in ``[-LOG_SCALE_BOUND, LOG_SCALE_BOUND]`` (a factor
+#: of about 55 either way), so float32 Jacobians stay finite.
+LOG_SCALE_BOUND = 4.0
+#: Random orthogonal starts of the A+T adapter, beside the identity's.
+RESTARTS = 4
 #: What becomes of each factor, from the per-latent and joint R² (:func:`classify_factors`).
 FACTOR_KINDS = ("held", "split", "mixed", "absent")
 
@@ -159,6 +176,7 @@ class LostFactorsCell(Run):
                 "adapter": dict(self.adapter), "adapter_steps": self.adapter_steps,
                 "adapter_batch_size": self.adapter_batch_size, "adapter_hidden": self.adapter_hidden,
                 "objective_disagreements": list(FACTOR_DISAGREEMENTS), "longer_adapter": LONGER_ADAPTER,
+                "log_scale_bound": LOG_SCALE_BOUND, "restarts": RESTARTS,
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
@@ -172,16 +190,17 @@ class LostFactorsCell(Run):
         return {d_f: _objective_of(n_factors(self.domain), n_actions, d_f) for d_f in FACTOR_DISAGREEMENTS}
 
     def _scored_adapter(self, steps: int, *, signals, z, seed: int, states, baseline, objectives, n_actions: int,
-                        progress: bool) -> tuple[dict[str, float], float]:
-        """The A+T adapter trained ``steps`` steps on ``signals``: its objective at every ``d_f`` of
-        ``objectives`` and the corrected d̄ of the adapted evaluation latents ``z``."""
+                        progress: bool, start=None) -> tuple[dict[str, float], float]:
+        """The A+T adapter trained ``steps`` steps on ``signals`` from the identity (or the linear
+        ``start`` [K, K]): its objective at every ``d_f`` of ``objectives`` and the corrected d̄ of
+        the adapted evaluation latents ``z``."""
         from actlib.experiments.factorization import score_latents
         from actlib.experiments.nash import train_adapter
 
         method, fitted = train_adapter("nash_at", signals, n_factors=z.shape[1], n_actions=n_actions, steps=steps,
                                        batch_size=self.adapter_batch_size, hidden=self.adapter_hidden, seed=seed,
                                        progress=progress, desc=f"nash_at on {self.domain} (seed {seed}, {steps} steps)",
-                                       **dict(self.adapter))
+                                       start=start, **dict(self.adapter))
         utilities = method.utilities(fitted.params, signals)
         adapted = np.asarray(method.adapt(fitted.params, z))
         return ({d_f: objective(None, None, utilities=utilities) for d_f, objective in objectives.items()},
@@ -223,10 +242,17 @@ class LostFactorsCell(Run):
                           n_actions=n_actions, progress=progress)
             adapter_objective, adapter_diag = self._scored_adapter(self.adapter_steps, **scored)
             longer_objective, longer_diag = self._scored_adapter(LONGER_ADAPTER * self.adapter_steps, **scored)
+            rescaled = {d_f: best_rescaling(objective, signals, weights.T) for d_f, objective in objectives.items()}
             values = {d_f: {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
-                            "oracle_rescaled": best_rescaling(objective, signals, weights.T),
-                            "adapter": adapter_objective[d_f]}
+                            "oracle_rescaled": rescaled[d_f][0], "adapter": adapter_objective[d_f]}
                       for d_f, objective in objectives.items()}
+            log_scales = rescaled[self.factor_disagreement][1]
+            oracle_map = np.exp(log_scales)[:, None] * weights.T
+            oracle_objective, oracle_diag = self._scored_adapter(self.adapter_steps, start=oracle_map, **scored)
+            restarts = []
+            for rotation in _random_rotations(z.shape[1], RESTARTS, seed=seed):
+                objective_at, diag = self._scored_adapter(self.adapter_steps, start=rotation, **scored)
+                restarts.append({"objective": objective_at, "corrected_diag": diag})
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
@@ -236,14 +262,18 @@ class LostFactorsCell(Run):
                                             "objective": longer_objective},
                          "oracle_corrected_diag": score_latents(z @ weights + bias, states, seed=seed,
                                                                 baseline=baseline)["corrected"]["diag"],
-                         "objective": values})
+                         "objective": values, "oracle_log_scales": log_scales.tolist(),
+                         "oracle_start": {"start_objective": values[self.factor_disagreement]["oracle_rescaled"],
+                                          "objective": oracle_objective, "corrected_diag": oracle_diag},
+                         "restarts": restarts})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
                 "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
 
 
-def best_rescaling(objective, signals, jacobian, *, max_evaluations: int = 400) -> float:
+def best_rescaling(objective, signals, jacobian, *, max_evaluations: int = 400) -> tuple[float, np.ndarray]:
     """The largest ``objective(signals, diag(exp(u)) @ jacobian)`` over per-coordinate log-scales
-    ``u`` [K] (Nelder–Mead from ``u = 0``, so never below the unscaled map's value).
+    ``u`` [K] in ``[-LOG_SCALE_BOUND, LOG_SCALE_BOUND]`` (Nelder–Mead from ``u = 0``, so never below
+    the unscaled map's value), and that ``u``.
 
     Rescaling the coordinates of a map leaves every R² (so its corrected d̄) unchanged but not the
     Hoyer measures of Eq. 4.31's rows and columns; this gives a factor-aligned map its best scales.
@@ -252,9 +282,24 @@ def best_rescaling(objective, signals, jacobian, *, max_evaluations: int = 400) 
 
     jacobian = np.asarray(jacobian, dtype=np.float64)
     start = objective(signals, jacobian)
+    bounds = [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * len(jacobian)
     found = minimize(lambda u: -objective(signals, np.exp(u)[:, None] * jacobian), np.zeros(len(jacobian)),
-                     method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4})
-    return max(start, -float(found.fun))
+                     method="Nelder-Mead", bounds=bounds,
+                     options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4})
+    if -float(found.fun) <= start:
+        return start, np.zeros(len(jacobian))
+    return -float(found.fun), np.asarray(found.x, dtype=np.float64)
+
+
+def _random_rotations(k: int, count: int, *, seed: int) -> list[np.ndarray]:
+    """``count`` random orthogonal ``[k, k]`` matrices (QR of Gaussian draws, signs fixed so that
+    they are Haar-distributed), reproducible from ``seed``."""
+    rng = np.random.default_rng(seed)
+    rotations = []
+    for _ in range(count):
+        q, r = np.linalg.qr(rng.normal(size=(k, k)))
+        rotations.append(q * np.sign(np.diag(r)))
+    return rotations
 
 
 def _objective_of(n_factors: int, n_actions: int, factor_disagreement: str):

@@ -197,7 +197,7 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
 def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, steps: int, batch_size: int,
                   adapter_learning_rate: float, adapter_layers: int, factor_disagreement: str,
                   action_weight: float = 1.0, hidden: int = 64, seed: int = 0, progress: bool = False,
-                  desc: str = ""):
+                  desc: str = "", start=None):
     """Phase 2 of Algorithm 2 for one variant: the adapter trained from the identity on frozen signals.
 
     Args:
@@ -209,11 +209,14 @@ def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, step
             (:class:`actlib.methods.nash_acf.NashACFConfig`); ``action_weight`` counts for the
             weighted sums only (1 for the Nash variants).
         seed: the minibatch seed.
+        start: None (Algorithm 2: the identity) or a ``[K, K]`` matrix the linear layer starts at
+            (:func:`actlib.nn.starting_at`; the coupling layers still start at the identity).
 
     Returns:
         ``(method, result)``: the :class:`actlib.methods.nash_acf.NashACF` and :func:`actlib.train.fit`'s result.
     """
     from actlib.methods.nash_acf import NashACFConfig, nash_acf
+    from actlib.nn import starting_at
     from actlib.train import fit
 
     objective, players = VARIANTS[variant]
@@ -221,7 +224,8 @@ def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, step
                                     adapter_layers=adapter_layers, adapter_hidden=hidden,
                                     factor_disagreement=factor_disagreement, action_weight=action_weight))
     n = int(signals.cross_hessian.shape[0])
-    result = fit(method.loss, method.init, signals._asdict(), steps=steps, batch_size=min(batch_size, n), seed=seed,
+    init = method.init if start is None else (lambda key: starting_at(method.init(key), start))
+    result = fit(method.loss, init, signals._asdict(), steps=steps, batch_size=min(batch_size, n), seed=seed,
                  learning_rate=adapter_learning_rate, progress=progress, desc=desc or f"{variant} adapter")
     return method, result
 

@@ -9,7 +9,9 @@
    other class; the classes alternate between layers.
 
 Every parameter vector gives a bijection with a closed-form inverse (:meth:`CouplingAdapter.inverse`),
-and all parameters start at the identity map, so phase 2 starts from the ACF representation.
+and all parameters start at the identity map, so phase 2 starts from the ACF representation
+(:func:`starting_at` starts the linear layer at another matrix instead, up to a relabelling and
+sign flips of the output coordinates, which no score of this book sees).
 The linear layer can rotate and shear the latent space globally; the coupling layers bend it
 locally, which is the freedom §4.2.2 warns about and the Nash objective must keep in check.
 """
@@ -18,8 +20,9 @@ from __future__ import annotations
 
 import flax.linen as nn
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["CouplingAdapter"]
+__all__ = ["CouplingAdapter", "starting_at"]
 
 
 class CouplingAdapter(nn.Module):
@@ -80,3 +83,35 @@ class CouplingAdapter(nn.Module):
             shift, log_scale = self._shift_log_scale(layer, kept)
             h = kept + (1.0 - mask) * (h - shift) * jnp.exp(-log_scale)
         return jnp.linalg.solve(self.linear(), h.reshape(-1, self.n_factors).T).T.reshape(h.shape)
+
+
+def starting_at(params, matrix):
+    """``params`` of a :class:`CouplingAdapter` with its linear layer set to ``D Pᵀ matrix`` [K, K].
+
+    ``W = L U`` with a positive diagonal reaches only matrices whose leading principal minors are
+    positive. Partial pivoting (``matrix = P L U``, ``P`` a permutation) and the sign flip ``D`` of
+    the rows whose pivot is negative bring any invertible matrix there:
+    ``D Pᵀ matrix = (D L D)(D U)``, unit lower triangular times upper with a positive diagonal. Permuting and flipping output coordinates changes no R² (so no d̄) and no term of
+    Eq. 4.31, so the adapter then starts, for every score here, at ``matrix``. The coupling layers
+    keep their parameters (zero-initialised ones stay the identity).
+
+    Raises:
+        ValueError: ``matrix`` is not square of the adapter's size, or is singular.
+    """
+    from scipy.linalg import lu
+
+    inner = params["params"]
+    k = inner["log_diag"].shape[0]
+    matrix = np.asarray(matrix, dtype=np.float64)
+    if matrix.shape != (k, k):
+        raise ValueError(f"matrix must be [{k}, {k}] for this adapter; got shape {matrix.shape}")
+    permutation, lower, upper = lu(matrix)
+    pivots = np.diag(upper)
+    if np.any(np.abs(pivots) <= 1e-12 * max(1.0, np.abs(matrix).max())):
+        raise ValueError("matrix is singular: no bijective linear layer equals it")
+    flips = np.sign(pivots)
+    lower, upper = flips[:, None] * lower * flips[None, :], flips[:, None] * upper
+    linear = {"lower": jnp.asarray(np.tril(lower, -1), jnp.float32),
+              "upper": jnp.asarray(np.triu(upper, 1), jnp.float32),
+              "log_diag": jnp.asarray(np.log(np.diag(upper)), jnp.float32)}
+    return {**params, "params": {**inner, **linear}}
