@@ -88,8 +88,9 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert all(0.0 <= row[key] <= 1.0 for key in ("corrected_diag", "adapter_corrected_diag", "oracle_corrected_diag"))
         assert set(row["objective"]) == {"K", "K-1"}
         for scores in row["objective"].values():
-            assert set(scores) == {"identity", "oracle", "oracle_rescaled", "adapter"}
+            assert set(scores) == {"identity", "oracle", "oracle_rescaled", "identity_rescaled", "adapter"}
             assert all(np.isfinite(list(scores.values()))) and scores["oracle_rescaled"] >= scores["oracle"]
+            assert scores["identity_rescaled"] >= scores["identity"]
         # d_f = K never clips a gain, so the smaller disagreement point can only lower the objective
         assert all(row["objective"]["K-1"][m] < row["objective"]["K"][m] for m in ("identity", "oracle"))
         longer = row["longer_adapter"]
@@ -98,7 +99,7 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert len(row["oracle_log_scales"]) == 4
         assert all(abs(u) <= lost_factors.LOG_SCALE_BOUND + 1e-9 for u in row["oracle_log_scales"])
         started = row["oracle_start"]
-        assert started["start_objective"] == row["objective"]["K"]["oracle_rescaled"]
+        assert started["start_objective"] == row["objective"]["K"]["oracle"]
         assert 0.0 <= started["corrected_diag"] <= 1.0 and set(started["objective"]) == {"K", "K-1"}
         assert len(row["restarts"]) == lost_factors.RESTARTS
         assert all(0.0 <= r["corrected_diag"] <= 1.0 and set(r["objective"]) == {"K", "K-1"} for r in row["restarts"])
@@ -124,3 +125,35 @@ def test_random_rotations_are_orthogonal_distinct_and_reproducible():
         np.testing.assert_allclose(q @ q.T, np.eye(4), atol=1e-12)
     assert not np.allclose(rotations[0], rotations[1])
     np.testing.assert_array_equal(rotations[2], lost_factors._random_rotations(4, 3, seed=5)[2])
+
+
+def _row(*, oracle_diag, started_diag, started_objective, adapter_objective, adapter_diag, restarts):
+    return {"oracle_corrected_diag": oracle_diag, "adapter_corrected_diag": adapter_diag,
+            "objective": {"K-1": {"adapter": adapter_objective}},
+            "oracle_start": {"corrected_diag": started_diag, "objective": {"K-1": started_objective}},
+            "restarts": [{"objective": {"K-1": o}, "corrected_diag": d} for o, d in restarts]}
+
+
+def test_other_starts_reads_the_start_and_the_restart_picked_by_the_objective(monkeypatch):
+    class Cell:
+        factor_disagreement = "K-1"
+
+    def stored(rows):
+        monkeypatch.setattr(lost_factors, "_stored_cells", lambda domains: iter([(Cell(), {"per_seed": rows})]))
+
+    # from the oracle the adapter stays and beats the identity start; the best restart by objective (5.0) has d̄ 0.9
+    stays = _row(oracle_diag=0.8, started_diag=0.79, started_objective=6.0, adapter_objective=4.0, adapter_diag=0.5,
+                 restarts=[(3.0, 0.99), (5.0, 0.9)])
+    stored([stays, stays])
+    sentence = lost_factors.other_starts(["any"])
+    assert "on 2 of 2 seeds" in sentence and "the start is what falls short" in sentence
+    assert "is the identity on 0 of 2 seeds" in sentence and "+0.400" in sentence and "is a remedy" in sentence
+    # it walks away from the oracle's map, and the identity start has the highest objective
+    leaves = _row(oracle_diag=0.8, started_diag=0.5, started_objective=6.0, adapter_objective=7.0, adapter_diag=0.5,
+                  restarts=[(3.0, 0.99)])
+    stored([leaves])
+    sentence = lost_factors.other_starts(["any"])
+    assert "leads off the factors' map" in sentence and "is the identity on 1 of 1 seeds" in sentence
+    assert "does not help" in sentence
+    stored([])
+    assert lost_factors.other_starts(["any"]).startswith("no adapter run")

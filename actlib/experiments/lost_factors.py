@@ -49,8 +49,8 @@ but not its Hoyer measures, the oracle is also scored at its best per-coordinate
 
 Two more starts of the same adapter training tell a bad start from a bad objective:
 
-* **from the oracle**: the linear layer starts at the oracle's map at its best scales (for the
-  pick's ``d_f``; :func:`actlib.nn.starting_at`). If training keeps it there (d̄ near the
+* **from the oracle**: the linear layer starts at the oracle's map, at its fitted scales
+  (:func:`actlib.nn.starting_at`). If training keeps it there (d̄ near the
   oracle's), the objective holds the factors as a local optimum the identity start does not reach;
   if it walks away, the objective's ascent leads off the factors even from them.
 * **from random rotations**: :data:`RESTARTS` random orthogonal matrices. Picking, among these and
@@ -60,7 +60,7 @@ Two more starts of the same adapter training tell a bad start from a bad objecti
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "adapter_corrected_diag",
-"oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "adapter"}},
+"oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "identity_rescaled", "adapter"}},
 "oracle_log_scales", "longer_adapter": {"steps", "corrected_diag", "objective": {d_f}},
 "oracle_start": {"start_objective", "objective": {d_f}, "corrected_diag"},
 "restarts": [{"objective": {d_f}, "corrected_diag"}]}],
@@ -81,7 +81,7 @@ from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
 __all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LOG_SCALE_BOUND", "RESTARTS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
-           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training"]
+           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training", "other_starts"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
@@ -242,13 +242,15 @@ class LostFactorsCell(Run):
                           n_actions=n_actions, progress=progress)
             adapter_objective, adapter_diag = self._scored_adapter(self.adapter_steps, **scored)
             longer_objective, longer_diag = self._scored_adapter(LONGER_ADAPTER * self.adapter_steps, **scored)
+            identity = np.eye(z.shape[1])
             rescaled = {d_f: best_rescaling(objective, signals, weights.T) for d_f, objective in objectives.items()}
-            values = {d_f: {"identity": objective(signals, np.eye(z.shape[1])), "oracle": objective(signals, weights.T),
-                            "oracle_rescaled": rescaled[d_f][0], "adapter": adapter_objective[d_f]}
+            values = {d_f: {"identity": objective(signals, identity), "oracle": objective(signals, weights.T),
+                            "oracle_rescaled": rescaled[d_f][0],
+                            "identity_rescaled": best_rescaling(objective, signals, identity)[0],
+                            "adapter": adapter_objective[d_f]}
                       for d_f, objective in objectives.items()}
             log_scales = rescaled[self.factor_disagreement][1]
-            oracle_map = np.exp(log_scales)[:, None] * weights.T
-            oracle_objective, oracle_diag = self._scored_adapter(self.adapter_steps, start=oracle_map, **scored)
+            oracle_objective, oracle_diag = self._scored_adapter(self.adapter_steps, start=weights.T, **scored)
             restarts = []
             for rotation in _random_rotations(z.shape[1], RESTARTS, seed=seed):
                 objective_at, diag = self._scored_adapter(self.adapter_steps, start=rotation, **scored)
@@ -263,7 +265,7 @@ class LostFactorsCell(Run):
                          "oracle_corrected_diag": score_latents(z @ weights + bias, states, seed=seed,
                                                                 baseline=baseline)["corrected"]["diag"],
                          "objective": values, "oracle_log_scales": log_scales.tolist(),
-                         "oracle_start": {"start_objective": values[self.factor_disagreement]["oracle_rescaled"],
+                         "oracle_start": {"start_objective": values[self.factor_disagreement]["oracle"],
                                           "objective": oracle_objective, "corrected_diag": oracle_diag},
                          "restarts": restarts})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
@@ -443,45 +445,49 @@ def oracle_gap(domains: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
 
 
 def objective_ranks(domains: Sequence[str]) -> str:
-    """A sentence: on how many seeds the A+T objective (Eq. 4.31) scores the linear oracle's map
-    (as fitted, and at its best scales) above the adapter the Nash cell learned and above the
-    identity, at each cell's own disagreement point and then at each ``d_f`` of
-    :data:`FACTOR_DISAGREEMENTS` on every cell, from the stored cells. The verdict reads the
-    rescaled oracle: the factor-aligned map most favoured by the objective."""
-    own, by_disagreement = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}
+    """A sentence: on how many seeds the A+T objective (Eq. 4.31, at each cell's own disagreement
+    point) scores the linear oracle's map above the adapter the cell learned and above the
+    identity, as fitted and with the oracle and the identity each at its best per-coordinate scales;
+    how many of those best scales sit at :data:`LOG_SCALE_BOUND`; and the rescaled comparison at
+    each ``d_f`` of :data:`FACTOR_DISAGREEMENTS` on every cell, from the stored cells."""
+    own, by_disagreement, at_bound, n_scales = [], {d_f: [] for d_f in FACTOR_DISAGREEMENTS}, 0, 0
     for cell, values in _stored_cells(domains):
         for row in values["per_seed"]:
             own.append(row["objective"][cell.factor_disagreement])
             for d_f, scores in row["objective"].items():
                 by_disagreement[d_f].append(scores)
+            scales = np.abs(row["oracle_log_scales"])
+            at_bound += int((scales >= LOG_SCALE_BOUND - 1e-3).sum())
+            n_scales += len(scales)
     if not own:
         return "no objective check is stored yet"
 
     def above(scores: list[dict[str, float]], better: str, than: str) -> int:
         return sum(s[better] > s[than] for s in scores)
 
-    def prefers_oracle(scores: list[dict[str, float]]) -> bool:
-        return above(scores, "oracle_rescaled", "adapter") > len(scores) / 2
-
-    verdict = ("the adapter's optimisation stops short of maps its own objective prefers" if prefers_oracle(own) else
-               "the objective itself prefers maps that are not the factors' (the oracle's, at any scales), so better "
-               "optimisation alone would not close the gap")
-    flips = [d_f for d_f, scores in by_disagreement.items() if prefers_oracle(scores) != prefers_oracle(own)]
-    lead = ("the disagreement point does not decide it" if not flips else
-            f"the disagreement point decides it: at d_f = {flips[0].replace('-', ' − ')} the ranking turns")
-    fixed = "; ".join(f"with d_f = {d_f.replace('-', ' − ')} on every cell, the rescaled oracle is above the adapter "
-                      f"on {above(scores, 'oracle_rescaled', 'adapter')} and above the identity on "
-                      f"{above(scores, 'oracle_rescaled', 'identity')}" for d_f, scores in by_disagreement.items())
-    return (f"at each cell's own disagreement point the A+T objective scores the oracle's map above the learned "
-            f"adapter on {above(own, 'oracle', 'adapter')} of {len(own)} seeds as fitted and on "
-            f"{above(own, 'oracle_rescaled', 'adapter')} at its best scales, and above the identity on "
-            f"{above(own, 'oracle', 'identity')} and {above(own, 'oracle_rescaled', 'identity')} (the learned adapter "
-            f"is above the identity on {above(own, 'adapter', 'identity')}): {verdict}; {lead} ({fixed})")
+    n = len(own)
+    fitted = above(own, "oracle", "adapter")
+    fair = above(own, "oracle_rescaled", "identity_rescaled")
+    verdict = ("at the scales it is fitted at, the factors' map is not what the objective prefers"
+               if fitted <= n / 2 else "the objective prefers the factors' map at the scales it is fitted at")
+    fairness = ("with both maps at their best scales it does prefer the factors' map" if fair > n / 2 else
+                "and with both maps at their best scales it still does not prefer the factors' map")
+    scale = (f"; {at_bound} of the oracle's {n_scales} best log-scales sit at the search's bound ±{LOG_SCALE_BOUND:g}: "
+             f"Eq. 4.31 rises as the coordinates' scales spread apart (a Hoyer measure is invariant to a common "
+             f"scale only), so an adapter can raise it by rescaling alone, whatever its map does to the factors"
+             if at_bound > n_scales / 2 else "")
+    fixed = "; ".join(f"at d_f = {d_f.replace('-', ' − ')} on every cell, the rescaled oracle is above the rescaled "
+                      f"identity on {above(scores, 'oracle_rescaled', 'identity_rescaled')}"
+                      for d_f, scores in by_disagreement.items())
+    return (f"the A+T objective scores the oracle's map above the learned adapter on {fitted} of {n} seeds and above "
+            f"the identity on {above(own, 'oracle', 'identity')} (the learned adapter is above the identity on "
+            f"{above(own, 'adapter', 'identity')}): {verdict}; {fairness} (above the identity, both at their best "
+            f"scales, on {fair} of {n}; {fixed}){scale}")
 
 
 def longer_training(domains: Sequence[str]) -> str:
     """A sentence: what :data:`LONGER_ADAPTER` times the adapter steps does to the A+T objective
-    (at each cell's own ``d_f``) and to the corrected d̄, against the oracle at its best scales,
+    (at each cell's own ``d_f``) and to the corrected d̄, against the oracle as fitted,
     from the stored cells."""
     from actlib.metrics import iqm_iqr
 
@@ -491,7 +497,7 @@ def longer_training(domains: Sequence[str]) -> str:
             own = row["objective"][cell.factor_disagreement]
             longer = row["longer_adapter"]["objective"][cell.factor_disagreement]
             rises += longer > own["adapter"]
-            beats_oracle += longer > own["oracle_rescaled"]
+            beats_oracle += longer > own["oracle"]
             changes.append(row["longer_adapter"]["corrected_diag"] - row["adapter_corrected_diag"])
             n += 1
     if not n:
@@ -499,9 +505,50 @@ def longer_training(domains: Sequence[str]) -> str:
     median = float(np.median(changes))
     verdict = ("so the budget is part of the shortfall" if median > 0.01 and beats_oracle > n / 2 else
                "but the maps it finds are not the factors' and d̄ does not follow" if beats_oracle > n / 2 else
-               "so more steps of the same optimisation do not reach the oracle's maps: the adapter stops in a "
-               "worse local optimum of its objective, and its start (the identity) or its optimiser, not its "
-               "budget, is what falls short")
+               "so more steps of the same optimisation do not reach the objective the oracle's map has")
     return (f"trained {LONGER_ADAPTER}× longer, the adapter raises its objective on {rises} of {n} seeds and passes the "
-            f"rescaled oracle's on {beats_oracle}; its corrected d̄ changes by a median of {median:+.3f} "
+            f"oracle's on {beats_oracle}; its corrected d̄ changes by a median of {median:+.3f} "
             f"(IQM {iqm_iqr(changes)[0]:+.3f}), {verdict}")
+
+
+#: An adapter started at the oracle's map "stays" when its d̄ falls by less than this.
+STAYS_DIAG = 0.05
+
+
+def other_starts(domains: Sequence[str]) -> str:
+    """A sentence: what the A+T adapter reaches from the oracle's map as fitted (its d̄ against the oracle's,
+    its objective against the identity start's) and what picking among the identity and
+    :data:`RESTARTS` random rotations by the objective (at each cell's own ``d_f``) does to d̄,
+    from the stored cells."""
+    drops, above_identity, picked_changes, picked_identity, n = [], 0, [], 0, 0
+    for cell, values in _stored_cells(domains):
+        d_f = cell.factor_disagreement
+        for row in values["per_seed"]:
+            started = row["oracle_start"]
+            drops.append(started["corrected_diag"] - row["oracle_corrected_diag"])
+            above_identity += started["objective"][d_f] > row["objective"][d_f]["adapter"]
+            runs = [(row["objective"][d_f]["adapter"], row["adapter_corrected_diag"])]
+            runs += [(r["objective"][d_f], r["corrected_diag"]) for r in row["restarts"]]
+            best = max(range(len(runs)), key=lambda i: runs[i][0])
+            picked_identity += best == 0
+            picked_changes.append(runs[best][1] - row["adapter_corrected_diag"])
+            n += 1
+    if not n:
+        return "no adapter run from other starts is stored yet"
+    drop, change = float(np.median(drops)), float(np.median(picked_changes))
+    stays = sum(d > -STAYS_DIAG for d in drops)
+    if stays <= n / 2:
+        start_verdict = "the objective's ascent leads off the factors' map even when it starts there"
+    elif above_identity > n / 2:
+        start_verdict = ("the factors' map is close to a local optimum of the objective, higher than the one the "
+                         "identity start reaches: the start is what falls short")
+    else:
+        start_verdict = ("the factors' map is close to a local optimum of the objective, but a lower one than the "
+                         "identity start reaches: the objective prefers other maps")
+    restart_verdict = ("picking restarts by the objective is a remedy" if change > 0.01 else
+                       "picking restarts by the objective does not help")
+    return (f"started at the oracle's map, the adapter keeps its d̄ within {STAYS_DIAG} of the "
+            f"oracle's on {stays} of {n} seeds (median change {drop:+.3f}) and ends with a higher objective than the "
+            f"identity start on {above_identity}: {start_verdict}; among the identity and {RESTARTS} random "
+            f"rotations, the run with the highest objective is the identity on {picked_identity} of {n} seeds and changes "
+            f"d̄ by a median of {change:+.3f}: {restart_verdict}")
