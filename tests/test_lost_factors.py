@@ -103,6 +103,8 @@ def test_a_tiny_cell_scores_every_seed_and_factor():
         assert 0.0 <= started["corrected_diag"] <= 1.0 and set(started["objective"]) == {"K", "K-1"}
         assert len(row["restarts"]) == lost_factors.RESTARTS
         assert all(0.0 <= r["corrected_diag"] <= 1.0 and set(r["objective"]) == {"K", "K-1"} for r in row["restarts"])
+        standardised = row["standardised_adapter"]
+        assert 0.0 <= standardised["corrected_diag"] <= 1.0 and set(standardised["objective"]) == {"K", "K-1"}
         assert row == repeat  # the same seed, data and regressor: the same numbers
 
 

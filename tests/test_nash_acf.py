@@ -231,3 +231,27 @@ def test_an_adapter_started_at_any_invertible_matrix_applies_it_up_to_a_signed_r
         starting_at(params, np.ones((4, 4)))
     with pytest.raises(ValueError, match="matrix must be"):
         starting_at(params, np.eye(3))
+
+
+def test_the_standardised_objective_does_not_see_a_per_coordinate_rescaling_of_the_adapter():
+    # with standardise_outputs the players read D⁻¹ f: rescaling f's coordinates changes D alike,
+    # so every utility is unchanged; Algorithm 2's objective does change
+    from actlib.methods.nash_acf import NashACFConfig, SparsitySignals, nash_acf
+    from actlib.nn import starting_at
+
+    rng = np.random.default_rng(3)
+    n, k, a = 32, 3, 4
+    batch = SparsitySignals(z=jnp.asarray(rng.normal(size=(n, k)), jnp.float32),
+                            z_next=jnp.asarray(rng.normal(size=(n, k)), jnp.float32),
+                            cross_hessian=jnp.asarray(rng.normal(size=(n, k, k)), jnp.float32),
+                            score_difference=jnp.asarray(rng.normal(size=(n, a - 1, k)), jnp.float32))
+    matrix = rng.normal(size=(k, k)) + 2 * np.eye(k)
+    scales = np.array([1.0, 20.0, 0.05])
+    for standardise, same in ((True, True), (False, False)):
+        method = nash_acf(NashACFConfig(k, a, adapter_layers=1, adapter_hidden=8, standardise_outputs=standardise))
+        params = method.init(jax.random.PRNGKey(0))
+        base = method.utilities(starting_at(params, matrix), batch)
+        # starting_at may relabel and flip rows; scale the rows of the matrix it was given instead
+        scaled = method.utilities(starting_at(params, scales[:, None] * matrix), batch)
+        close = all(np.allclose(np.sort(base[p]), np.sort(scaled[p]), rtol=1e-3, atol=1e-4) for p in base)
+        assert close == same, standardise

@@ -57,13 +57,19 @@ Two more starts of the same adapter training tell a bad start from a bad objecti
   the identity start, the run whose objective is highest on the training signals is a method any
   user can run (no ground truth); its d̄ says whether restarts would help.
 
+And since Eq. 4.31 can be raised by spreading the coordinates' scales apart (a Hoyer measure is
+invariant to a common scale only), the adapter is also trained with the scale-free ablation of the
+objective (``standardise_outputs``: the players read the outputs divided by their spread), an
+ablation beside Algorithm 2, not the thesis's objective.
+
 Result ``data/results/ch4_<domain>_acf_lost_factors.json`` (in the full plan of
 ``python -m actlib.reproduce ch4``), values ``{"per_seed": [{"seed", "r2", "joint_r2",
 "latent_std", "dead_latents", "factors", "corrected_diag", "adapter_corrected_diag",
 "oracle_corrected_diag", "objective": {d_f: {"identity", "oracle", "oracle_rescaled", "identity_rescaled", "adapter"}},
 "oracle_log_scales", "longer_adapter": {"steps", "corrected_diag", "objective": {d_f}},
 "oracle_start": {"start_objective", "objective": {d_f}, "corrected_diag"},
-"restarts": [{"objective": {d_f}, "corrected_diag"}]}],
+"restarts": [{"objective": {d_f}, "corrected_diag"}],
+"standardised_adapter": {"objective": {d_f}, "corrected_diag"}}],
 "stored_r2_max_diff", "timing_s"}``.
 """
 
@@ -190,17 +196,17 @@ class LostFactorsCell(Run):
         return {d_f: _objective_of(n_factors(self.domain), n_actions, d_f) for d_f in FACTOR_DISAGREEMENTS}
 
     def _scored_adapter(self, steps: int, *, signals, z, seed: int, states, baseline, objectives, n_actions: int,
-                        progress: bool, start=None) -> tuple[dict[str, float], float]:
+                        progress: bool, start=None, standardise_outputs: bool = False) -> tuple[dict[str, float], float]:
         """The A+T adapter trained ``steps`` steps on ``signals`` from the identity (or the linear
-        ``start`` [K, K]): its objective at every ``d_f`` of ``objectives`` and the corrected d̄ of
-        the adapted evaluation latents ``z``."""
+        ``start`` [K, K]; with the scale-free objective if ``standardise_outputs``): its objective
+        at every ``d_f`` of ``objectives`` and the corrected d̄ of the adapted evaluation latents ``z``."""
         from actlib.experiments.factorization import score_latents
         from actlib.experiments.nash import train_adapter
 
         method, fitted = train_adapter("nash_at", signals, n_factors=z.shape[1], n_actions=n_actions, steps=steps,
                                        batch_size=self.adapter_batch_size, hidden=self.adapter_hidden, seed=seed,
                                        progress=progress, desc=f"nash_at on {self.domain} (seed {seed}, {steps} steps)",
-                                       start=start, **dict(self.adapter))
+                                       start=start, standardise_outputs=standardise_outputs, **dict(self.adapter))
         utilities = method.utilities(fitted.params, signals)
         adapted = np.asarray(method.adapt(fitted.params, z))
         return ({d_f: objective(None, None, utilities=utilities) for d_f, objective in objectives.items()},
@@ -255,6 +261,8 @@ class LostFactorsCell(Run):
             for rotation in _random_rotations(z.shape[1], RESTARTS, seed=seed):
                 objective_at, diag = self._scored_adapter(self.adapter_steps, start=rotation, **scored)
                 restarts.append({"objective": objective_at, "corrected_diag": diag})
+            standardised_objective, standardised_diag = self._scored_adapter(self.adapter_steps, standardise_outputs=True,
+                                                                             **scored)
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
                          "dead_latents": int((std < DEAD_STD * std.max()).sum()),
                          "factors": classify_factors(r2, joint, HELD_R2),
@@ -267,7 +275,9 @@ class LostFactorsCell(Run):
                          "objective": values, "oracle_log_scales": log_scales.tolist(),
                          "oracle_start": {"start_objective": values[self.factor_disagreement]["oracle"],
                                           "objective": oracle_objective, "corrected_diag": oracle_diag},
-                         "restarts": restarts})
+                         "restarts": restarts,
+                         "standardised_adapter": {"objective": standardised_objective,
+                                                  "corrected_diag": standardised_diag}})
         return {"per_seed": rows, "stored_r2_max_diff": max(differences, default=None),
                 "timing_s": {"train": train_s, "total": time.perf_counter() - start}}
 

@@ -197,7 +197,7 @@ def _pretrain(cell: NashCell, *, progress: bool) -> TrainedCell:
 def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, steps: int, batch_size: int,
                   adapter_learning_rate: float, adapter_layers: int, factor_disagreement: str,
                   action_weight: float = 1.0, hidden: int = 64, seed: int = 0, progress: bool = False,
-                  desc: str = "", start=None):
+                  desc: str = "", start=None, standardise_outputs: bool = False):
     """Phase 2 of Algorithm 2 for one variant: the adapter trained from the identity on frozen signals.
 
     Args:
@@ -211,6 +211,8 @@ def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, step
         seed: the minibatch seed.
         start: None (Algorithm 2: the identity) or a ``[K, K]`` matrix the linear layer starts at
             (:func:`actlib.nn.starting_at`; the coupling layers still start at the identity).
+        standardise_outputs: the scale-free ablation of the objective
+            (:class:`actlib.methods.nash_acf.NashACFConfig`); False is Algorithm 2.
 
     Returns:
         ``(method, result)``: the :class:`actlib.methods.nash_acf.NashACF` and :func:`actlib.train.fit`'s result.
@@ -222,7 +224,8 @@ def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, step
     objective, players = VARIANTS[variant]
     method = nash_acf(NashACFConfig(n_factors, n_actions, players=players, objective=objective,
                                     adapter_layers=adapter_layers, adapter_hidden=hidden,
-                                    factor_disagreement=factor_disagreement, action_weight=action_weight))
+                                    factor_disagreement=factor_disagreement, action_weight=action_weight,
+                                    standardise_outputs=standardise_outputs))
     n = int(signals.cross_hessian.shape[0])
     init = method.init if start is None else (lambda key: starting_at(method.init(key), start))
     result = fit(method.loss, init, signals._asdict(), steps=steps, batch_size=min(batch_size, n), seed=seed,

@@ -85,6 +85,11 @@ class NashACFConfig:
         action_weight: ``w``, the action players' weight in the weighted sum (``objective="weighted_sum"``
             only; the temporal players weigh 1). Must stay 1 with the Nash objective, which has no weights.
         hoyer_eps: added to ``||v||²`` in the Hoyer measure (``M(0) = 0``).
+        standardise_outputs: False (Algorithm 2 as written) or True: the players read the signals
+            in the adapter's outputs divided by their standard deviation over the batch, ``D⁻¹ f``
+            with ``D = diag(std(f(z~)))``, so Eq. 4.31 no longer changes when the adapter rescales
+            a coordinate (the Hoyer measure is invariant to a common scale only; ``H`` becomes
+            ``D H D`` and ``Δ`` becomes ``D Δ``). An ablation, not the thesis's objective.
     """
 
     n_factors: int
@@ -98,6 +103,7 @@ class NashACFConfig:
     hoyer_eps: float = 1e-12
     factor_disagreement: str = "K"
     action_weight: float = 1.0
+    standardise_outputs: bool = False
 
     def __post_init__(self):
         check_config_numbers(self, sizes=('adapter_hidden',))
@@ -285,8 +291,13 @@ def nash_acf(config: NashACFConfig) -> NashACF:
         return jax.vmap(jax.jacfwd(lambda row: adapter.apply(phi, row)))(z)
 
     def utilities(phi, batch):
-        hessian, delta = pull_back(jacobian(phi, batch_field(batch, "z")), jacobian(phi, batch_field(batch, "z_next")),
+        z, z_next = batch_field(batch, "z"), batch_field(batch, "z_next")
+        hessian, delta = pull_back(jacobian(phi, z), jacobian(phi, z_next),
                                    batch_field(batch, "cross_hessian"), batch_field(batch, "score_difference"))
+        if config.standardise_outputs:
+            spread = jnp.std(adapt(phi, jnp.concatenate([z, z_next])), axis=0)            # diag(D) [K]
+            hessian = spread[:, None] * hessian * spread[None, :]
+            delta = spread[:, None] * delta
         return player_utilities(hessian, delta, eps=config.hoyer_eps)
 
     def loss(phi, batch, key):
