@@ -159,3 +159,16 @@ def test_other_starts_reads_the_start_and_the_restart_picked_by_the_objective(mo
     assert "does not help" in sentence
     stored([])
     assert lost_factors.other_starts(["any"]).startswith("no adapter run")
+
+
+def test_scale_free_compares_the_ablation_with_algorithm_2_seed_by_seed(monkeypatch):
+    def row(acf, adapter, standardised):
+        return {"corrected_diag": acf, "adapter_corrected_diag": adapter,
+                "standardised_adapter": {"corrected_diag": standardised, "objective": {}}}
+
+    rows = [row(0.5, 0.6, 0.8), row(0.5, 0.6, 0.7), row(0.5, 0.6, 0.5)]
+    monkeypatch.setattr(lost_factors, "_stored_cells", lambda domains: iter([(None, {"per_seed": rows})]))
+    sentence = lost_factors.scale_free(["any"])
+    assert "of 0.667, against 0.600" in sentence and "on 2 of 3 seeds" in sentence and "helps the adapter" in sentence
+    monkeypatch.setattr(lost_factors, "_stored_cells", lambda domains: iter([]))
+    assert lost_factors.scale_free(["any"]).startswith("no scale-free")

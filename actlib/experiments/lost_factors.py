@@ -87,7 +87,8 @@ from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
 __all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LOG_SCALE_BOUND", "RESTARTS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
-           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training", "other_starts"]
+           "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training", "other_starts",
+           "scale_free"]
 
 #: A latent whose standard deviation on the evaluation set is below this share of the largest
 #: latent's is *dead*: it carries (almost) nothing.
@@ -562,3 +563,29 @@ def other_starts(domains: Sequence[str]) -> str:
             f"identity start on {above_identity}: {start_verdict}; among the identity and {RESTARTS} random "
             f"rotations, the run with the highest objective is the identity on {picked_identity} of {n} seeds and changes "
             f"d̄ by a median of {change:+.3f}: {restart_verdict}")
+
+
+def scale_free(domains: Sequence[str]) -> str:
+    """A sentence: the corrected d̄ of the A+T adapter trained with the scale-free ablation of the
+    objective (``standardise_outputs``) against Algorithm 2's adapter and tuned ACF, as IQMs over
+    the domains of the seed means (as Table 4.1 aggregates) and seed by seed, from the stored cells."""
+    from actlib.metrics import iqm_iqr
+
+    means, higher, n = {"ACF": [], "A+T": [], "scale-free A+T": []}, 0, 0
+    for _cell, values in _stored_cells(domains):
+        rows = values["per_seed"]
+        means["ACF"].append(float(np.mean([r["corrected_diag"] for r in rows])))
+        means["A+T"].append(float(np.mean([r["adapter_corrected_diag"] for r in rows])))
+        means["scale-free A+T"].append(float(np.mean([r["standardised_adapter"]["corrected_diag"] for r in rows])))
+        higher += sum(r["standardised_adapter"]["corrected_diag"] > r["adapter_corrected_diag"] for r in rows)
+        n += len(rows)
+    if not n:
+        return "no scale-free adapter run is stored yet"
+    iqm = {key: iqm_iqr(value)[0] for key, value in means.items()}
+    gain = iqm["scale-free A+T"] - iqm["A+T"]
+    verdict = ("removing the scale freedom helps the adapter" if gain > 0.01 and higher > n / 2 else
+               "removing the scale freedom costs the adapter" if gain < -0.01 and higher < n / 2 else
+               "removing the scale freedom changes little")
+    return (f"with the scale-free objective the adapter's corrected d̄ has an IQM over {len(means['ACF'])} domains of "
+            f"{iqm['scale-free A+T']:.3f}, against {iqm['A+T']:.3f} with Algorithm 2's objective and {iqm['ACF']:.3f} "
+            f"for tuned ACF, and is higher than Algorithm 2's on {higher} of {n} seeds: {verdict}")
