@@ -184,6 +184,9 @@ class LostFactorsCell(Run):
                 "adapter_batch_size": self.adapter_batch_size, "adapter_hidden": self.adapter_hidden,
                 "objective_disagreements": list(FACTOR_DISAGREEMENTS), "longer_adapter": LONGER_ADAPTER,
                 "log_scale_bound": LOG_SCALE_BOUND, "restarts": RESTARTS,
+                "maps_scored": ["identity", "oracle", "oracle_rescaled", "identity_rescaled", "adapter"],
+                "adapter_runs": ["identity start", "longer", "oracle start (fitted scales)", "random rotations",
+                                 "standardised outputs"],
                 "pretrain": {**self.pretrain.as_config(), "config_hash": self.pretrain.config_hash},
                 "reference": self.reference, "dead_std": DEAD_STD, "joint_regressor": "mlp, all latents as one block"}
 
