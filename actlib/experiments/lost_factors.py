@@ -486,9 +486,11 @@ def objective_ranks(domains: Sequence[str]) -> str:
                if fitted <= n / 2 else "the objective prefers the factors' map at the scales it is fitted at")
     fairness = ("with both maps at their best scales it does prefer the factors' map" if fair > n / 2 else
                 "and with both maps at their best scales it still does not prefer the factors' map")
-    scale = (f"; {at_bound} of the oracle's {n_scales} best log-scales sit at the search's bound ±{LOG_SCALE_BOUND:g}: "
-             f"Eq. 4.31 rises as the coordinates' scales spread apart (a Hoyer measure is invariant to a common "
-             f"scale only), so an adapter can raise it by rescaling alone, whatever its map does to the factors"
+    rescaled_identity = above(own, "identity_rescaled", "adapter")
+    scale = (f"; {at_bound} of the oracle's {n_scales} best log-scales sit at the search's bound ±{LOG_SCALE_BOUND:g}, "
+             f"and rescaling alone lifts the identity above the learned adapter on {rescaled_identity} of {n} seeds "
+             f"with its d̄ unchanged: Eq. 4.31 rises as the coordinates' scales spread apart (a Hoyer measure is "
+             f"invariant to a common scale only), whatever the map does to the factors"
              if at_bound > n_scales / 2 else "")
     fixed = "; ".join(f"at d_f = {d_f.replace('-', ' − ')} on every cell, the rescaled oracle is above the rescaled "
                       f"identity on {above(scores, 'oracle_rescaled', 'identity_rescaled')}"
@@ -501,7 +503,7 @@ def objective_ranks(domains: Sequence[str]) -> str:
 
 def longer_training(domains: Sequence[str]) -> str:
     """A sentence: what :data:`LONGER_ADAPTER` times the adapter steps does to the A+T objective
-    (at each cell's own ``d_f``) and to the corrected d̄, against the oracle as fitted,
+    (at each cell's own ``d_f``, against the oracle at its best scales) and to the corrected d̄,
     from the stored cells."""
     from actlib.metrics import iqm_iqr
 
@@ -511,17 +513,16 @@ def longer_training(domains: Sequence[str]) -> str:
             own = row["objective"][cell.factor_disagreement]
             longer = row["longer_adapter"]["objective"][cell.factor_disagreement]
             rises += longer > own["adapter"]
-            beats_oracle += longer > own["oracle"]
+            beats_oracle += longer > own["oracle_rescaled"]
             changes.append(row["longer_adapter"]["corrected_diag"] - row["adapter_corrected_diag"])
             n += 1
     if not n:
         return "no longer adapter run is stored yet"
     median = float(np.median(changes))
-    verdict = ("so the budget is part of the shortfall" if median > 0.01 and beats_oracle > n / 2 else
-               "but the maps it finds are not the factors' and d̄ does not follow" if beats_oracle > n / 2 else
-               "so more steps of the same optimisation do not reach the objective the oracle's map has")
+    verdict = ("so the budget is a small part of the shortfall" if median > 0.01 else
+               "so more steps of the same optimisation do not move d̄")
     return (f"trained {LONGER_ADAPTER}× longer, the adapter raises its objective on {rises} of {n} seeds and passes the "
-            f"oracle's on {beats_oracle}; its corrected d̄ changes by a median of {median:+.3f} "
+            f"rescaled oracle's on {beats_oracle}; its corrected d̄ changes by a median of {median:+.3f} "
             f"(IQM {iqm_iqr(changes)[0]:+.3f}), {verdict}")
 
 
