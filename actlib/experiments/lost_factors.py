@@ -587,9 +587,9 @@ def scale_free(domains: Sequence[str]) -> str:
         return "no scale-free adapter run is stored yet"
     iqm = {key: iqm_iqr(value)[0] for key, value in means.items()}
     gain = iqm["scale-free A+T"] - iqm["A+T"]
-    verdict = ("removing the scale freedom helps the adapter" if gain > 0.01 and higher > n / 2 else
-               "removing the scale freedom costs the adapter" if gain < -0.01 and higher < n / 2 else
-               "removing the scale freedom changes little")
+    verdict = ("removing the scale freedom helps the adapter" if gain > 0.01 and higher >= 2 * n / 3 else
+               "removing the scale freedom costs the adapter" if gain < -0.01 and higher <= n / 3 else
+               "removing the scale freedom changes little (no clear majority of seeds either way)")
     return (f"with the scale-free objective the adapter's corrected d̄ has an IQM over {len(means['ACF'])} domains of "
             f"{iqm['scale-free A+T']:.3f}, against {iqm['A+T']:.3f} with Algorithm 2's objective and {iqm['ACF']:.3f} "
             f"for tuned ACF, and is higher than Algorithm 2's on {higher} of {n} seeds: {verdict}")
