@@ -484,7 +484,7 @@ def objective_ranks(domains: Sequence[str]) -> str:
     fair = above(own, "oracle_rescaled", "identity_rescaled")
     verdict = ("at the scales it is fitted at, the factors' map is not what the objective prefers"
                if fitted <= n / 2 else "the objective prefers the factors' map at the scales it is fitted at")
-    fairness = ("with both maps at their best scales it does prefer the factors' map" if fair > n / 2 else
+    fairness = ("but with both maps at their best scales it does prefer the factors' map" if fair > n / 2 else
                 "and with both maps at their best scales it still does not prefer the factors' map")
     rescaled_identity = above(own, "identity_rescaled", "adapter")
     scale = (f"; {at_bound} of the oracle's {n_scales} best log-scales sit at the search's bound ±{LOG_SCALE_BOUND:g}, "

@@ -198,7 +198,8 @@ def train_adapter(variant: str, signals, *, n_factors: int, n_actions: int, step
                   adapter_learning_rate: float, adapter_layers: int, factor_disagreement: str,
                   action_weight: float = 1.0, hidden: int = 64, seed: int = 0, progress: bool = False,
                   desc: str = "", start=None, standardise_outputs: bool = False):
-    """Phase 2 of Algorithm 2 for one variant: the adapter trained from the identity on frozen signals.
+    """Phase 2 of Algorithm 2 for one variant: the adapter trained on frozen signals from the identity
+    (or from ``start``).
 
     Args:
         variant: a key of :data:`VARIANTS`.

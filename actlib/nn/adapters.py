@@ -91,9 +91,10 @@ def starting_at(params, matrix):
     ``W = L U`` with a positive diagonal reaches only matrices whose leading principal minors are
     positive. Partial pivoting (``matrix = P L U``, ``P`` a permutation) and the sign flip ``D`` of
     the rows whose pivot is negative bring any invertible matrix there:
-    ``D Pᵀ matrix = (D L D)(D U)``, unit lower triangular times upper with a positive diagonal. Permuting and flipping output coordinates changes no R² (so no d̄) and no term of
-    Eq. 4.31, so the adapter then starts, for every score here, at ``matrix``. The coupling layers
-    keep their parameters (zero-initialised ones stay the identity).
+    ``D Pᵀ matrix = (D L D)(D U)``, unit lower triangular times upper with a positive diagonal.
+    Permuting and flipping output coordinates changes no R² (so no d̄) and no term of Eq. 4.31, so
+    the adapter then starts, for every score here, at ``matrix``. The coupling layers keep their
+    parameters (zero-initialised ones stay the identity).
 
     Raises:
         ValueError: ``matrix`` is not square of the adapter's size, or is singular.
@@ -105,7 +106,7 @@ def starting_at(params, matrix):
     matrix = np.asarray(matrix, dtype=np.float64)
     if matrix.shape != (k, k):
         raise ValueError(f"matrix must be [{k}, {k}] for this adapter; got shape {matrix.shape}")
-    permutation, lower, upper = lu(matrix)
+    _, lower, upper = lu(matrix)
     pivots = np.diag(upper)
     if np.any(np.abs(pivots) <= 1e-12 * max(1.0, np.abs(matrix).max())):
         raise ValueError("matrix is singular: no bijective linear layer equals it")
