@@ -48,10 +48,10 @@ from actlib.metrics import mi_matrix
 from actlib.train import fit
 
 __all__ = ["AntmazeCell", "run_antmaze_cell", "CAMPCell", "DOMAINS", "METHODS", "THESIS_FIG_5_3", "THESIS_FIG_5_2", "PinballOptionBatch", "curve_arrays",
-           "TupleBatch", "goal_accuracy", "transition_error", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
+           "TupleBatch", "camp_agent_curve", "ground_ddqn_curve", "train_camp", "goal_accuracy", "transition_error", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
 
 DOMAINS = ("pinball",)
-METHODS = ("camp",)
+METHODS = ("camp", "controls")
 
 #: Thesis Fig. 5.3a (Pinball, 8 goals x 5 seeds): read off the published plot, qualitatively only:
 #: planning in the abstract model reaches "similar performance" to DDQN in the ground MDP while
@@ -164,17 +164,30 @@ def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Seque
 
 
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[_CAMPRun]:
-    """Chapter 5's runs (``python -m actlib.reproduce ch5``): one per domain, Antmaze in full mode
-    only unless asked for (``methods`` may only name ``camp``)."""
+    """Chapter 5's runs (``python -m actlib.reproduce ch5``): per domain the main cell (method
+    ``camp``); in full mode also Antmaze and, on Pinball, the controlled runs (method ``controls``,
+    :mod:`actlib.experiments.camp_controls`), unless ``domains`` / ``methods`` choose."""
+    from actlib.experiments.camp_controls import make_controls_cell
+
     unknown = [m for m in (methods or ()) if m not in METHODS]
     if unknown:
         raise KeyError(f"unknown Chapter 5 methods {unknown}; known: {METHODS}")
-    chosen = domains or (DOMAINS + (("antmaze",) if check_mode(mode) == "full" else ()))
+    full = check_mode(mode) == "full"
+    chosen = domains or (DOMAINS + (("antmaze",) if full else ()))
     unknown = [d for d in chosen if d not in DOMAINS + ("antmaze",)]
     if unknown:
         raise KeyError(f"unknown Chapter 5 domains {unknown}; known: {DOMAINS + ('antmaze',)}")
-    return [AntmazeCell(seeds=_seeds(check_mode(mode))) if d == "antmaze" else make_cell(d, mode=mode)
-            for d in chosen]
+    wanted = methods or (METHODS if full else ("camp",))
+    out: list[_CAMPRun] = []
+    for d in chosen:
+        if d == "antmaze":
+            out.append(AntmazeCell(seeds=_seeds(check_mode(mode))))
+            continue
+        if "camp" in wanted:
+            out.append(make_cell(d, mode=mode))
+        if "controls" in wanted and full:
+            out.append(make_controls_cell())
+    return out
 
 
 PLAN = ChapterPlan("ch5", domains=(*DOMAINS, "antmaze"), methods=METHODS, runs=runs)
@@ -296,6 +309,7 @@ class PinballOptionBatch:
     uniform free positions at rest.
 
     Args:
+        gamma: per-step discount (the option dataset's).
         observe: ``observe(states [B, 4], rng) -> float32 [B, d]`` (default: the state itself).
     """
 
@@ -417,8 +431,28 @@ def _rollout(env, agent, params, decisions: int, *, epsilon: float, seed: int):
     return np.concatenate(latents), np.concatenate(reached), steps
 
 
-def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bool) -> dict[str, Any]:
+def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int) -> dict[str, Any]:
     """Algorithm 3 for one (seed, goal), plus the ground DDQN baseline; both evaluated per round."""
+    camp_curve, diagnostics = camp_agent_curve(cell, model, params, data, goal, seed)
+    return {"camp": camp_curve, "ddqn": ground_ddqn_curve(cell, goal, seed, gamma=float(data.gamma)),
+            "pretrain_steps": float(data.duration.sum()),
+            "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum()), "camp_rounds": diagnostics}
+
+
+def camp_agent_curve(cell: CAMPCell, model, params, data, goal, seed: int, *, sample: bool = True,
+                     imagined_max_options: int | None = None) -> tuple[list[tuple[float, float]], list[dict[str, Any]]]:
+    """Algorithm 3 for one (seed, goal): ``cell.rounds`` rounds of DDQN in the abstract task MDP, each
+    followed by ground executions that label latents for ``G^φ_task`` and a ground evaluation.
+
+    Args:
+        sample: imagined next latents drawn from ``T̂(· | z, o)`` (True, Algorithm 3) or its mean.
+        imagined_max_options: options per imagined episode (default ``cell.max_options``, as on the ground).
+
+    Returns:
+        ``(curve, diagnostics)``: ``(ground steps including the pretraining offset, ground success)``
+        per round, and per round the same policy's imagined success and the goal model's scores
+        (:func:`goal_accuracy`) on the round's fresh ground labels.
+    """
     gamma = float(data.gamma)
     observe = _encoder(model, params, cell)
     z_next = np.asarray(jax.jit(model.encode)(params, jnp.asarray(data.next_obs)))
@@ -428,6 +462,7 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
         centre = observe(np.array([[goal[0], goal[1], 0.0, 0.0]]), np.random.default_rng(seed))
         z_next, labels = np.concatenate([z_next, centre]), np.concatenate([labels, [True]])
     goal_model = LatentGoal(z_next, labels, k=3)
+    imagined_options = cell.max_options if imagined_max_options is None else int(imagined_max_options)
 
     ground_kwargs = dict(n_envs=cell.n_envs, max_options=cell.max_options, reward_scale=cell.reward_scale,
                          gamma=gamma)
@@ -444,7 +479,7 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
     camp_curve, diagnostics = [], []
     for r in range(cell.rounds):
         imagined = LatentBatchEnv(model, params, z_start, goal_model, n_envs=cell.n_envs,
-                                  max_options=cell.max_options)
+                                  max_options=imagined_options, sample=sample)
         result = train_ddqn(imagined, agent, decisions=cell.imagination_decisions, seed=seed * 1_000 + r,
                             state=state, buffer=buffer, done_decisions=decisions)
         state, buffer, decisions = result.state, result.buffer, result.decisions
@@ -454,21 +489,42 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
         # the abstract MDP the round planned in: its goal model on fresh ground labels, its own verdict on the policy
         goal_scores = goal_accuracy(goal_model(z), reached)
         dreamed = evaluate(LatentBatchEnv(model, params, z_start, goal_model, n_envs=cell.n_eval,
-                                          max_options=cell.max_options),
-                           agent, state.params, seed=10_000 + seed * 100 + r, max_decisions=cell.max_options)
+                                          max_options=imagined_options, sample=sample),
+                           agent, state.params, seed=10_000 + seed * 100 + r, max_decisions=imagined_options)
         goal_model = goal_model.with_data(z, reached)
         success = evaluate(camp_eval, agent, state.params, seed=10_000 + seed * 100 + r,
                            max_decisions=cell.max_options)
         camp_curve.append((pretrain_steps + ground_steps, float(success.mean())))
         diagnostics.append({"round": r, "ground_success": float(success.mean()),
                             "imagined_success": float(dreamed.mean()), **goal_scores})
+    return camp_curve, diagnostics
 
-    ground = PinballOptionBatch(cell.layout, goal, **ground_kwargs)
-    ground_eval = PinballOptionBatch(cell.layout, goal, **eval_kwargs)
+
+def ground_ddqn_curve(cell: CAMPCell, goal, seed: int, *, gamma: float, observe=None, obs_dim: int = 4,
+                      latent_dim: int | None = None) -> list[tuple[float, float]]:
+    """The baseline of §5.4.2: Double DQN over the same options in the ground MDP, evaluated per round.
+
+    Args:
+        gamma: per-step discount (the option dataset's).
+        observe: ``observe(states [B, 4], rng) -> float32 [B, obs_dim]`` (default: the true state).
+        latent_dim: when given, ``observe`` returns latents and the agent sees CAMP's abstract states
+            ``(ẑ, ô, z)`` (:class:`TupleBatch`), as CAMP's own agent does on the ground.
+
+    Returns:
+        ``(ground steps, ground success)`` per round.
+    """
+    ground_kwargs = dict(n_envs=cell.n_envs, max_options=cell.max_options, reward_scale=cell.reward_scale,
+                         gamma=gamma, observe=observe, obs_dim=obs_dim)
+
+    def batch(**kwargs):
+        env = PinballOptionBatch(cell.layout, goal, **{**ground_kwargs, **kwargs})
+        return env if latent_dim is None else TupleBatch(env, latent_dim)
+
+    ground, ground_eval = batch(), batch(n_envs=cell.n_eval)
     base = ddqn(DDQNConfig(gamma=gamma, epsilon_decay=max(1, cell.rounds * cell.ddqn_decisions // 2),
-                           train_every=1, learning_starts=128), 4, 4)
+                           train_every=1, learning_starts=128), ground.obs_dim, 4)
     state, buffer, decisions, steps_total = None, None, 0, 0.0
-    ddqn_curve = []
+    curve = []
     for r in range(cell.rounds):
         result = train_ddqn(ground, base, decisions=cell.ddqn_decisions, seed=seed * 1_000 + r, state=state,
                             buffer=buffer, done_decisions=decisions)
@@ -476,9 +532,8 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int, progress: bo
         steps_total += result.env_steps
         success = evaluate(ground_eval, base, state.params, seed=10_000 + seed * 100 + r,
                            max_decisions=cell.max_options)
-        ddqn_curve.append((steps_total, float(success.mean())))
-    return {"camp": camp_curve, "ddqn": ddqn_curve, "pretrain_steps": pretrain_steps,
-            "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum()), "camp_rounds": diagnostics}
+        curve.append((steps_total, float(success.mean())))
+    return curve
 
 
 def goal_accuracy(predicted, reached) -> dict[str, Any]:
@@ -517,6 +572,20 @@ def transition_error(model, params, data) -> dict[str, float]:
             "identity_nmse": float(((z - z_next) ** 2).sum(-1).mean()) / spread}
 
 
+def train_camp(cell: CAMPCell, data, *, progress: bool = True):
+    """CAMP trained on option executions ``data`` for every seed of ``cell`` at once (rewards scaled
+    by ``cell.reward_scale``). Returns ``(model, fitted)`` (:func:`actlib.train.fit`'s result, the
+    parameters stacked over seeds)."""
+    config = CAMPConfig(latent_dim=cell.latent_dim, n_options=data.n_options, noise_std=cell.noise_std,
+                        encoder=cell.encoder)
+    batches = camp_batches(data)
+    batches["reward"] = batches["reward"] * np.float32(cell.reward_scale)
+    model = camp(config, data.obs_shape, input_mean=data.obs.mean(0))
+    fitted = fit(model.loss, model.init, batches, steps=cell.camp_steps, batch_size=cell.batch_size,
+                 seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress, desc="CAMP")
+    return model, fitted
+
+
 def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
     """Run a :class:`CAMPCell` end to end (module docstring). Returns a JSON-able dict with
     ``summary`` (final success rates, steps, MI shares), ``mi_matrix`` per seed, ``curves`` per seed
@@ -529,13 +598,7 @@ def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
     timing["collect"] = time.perf_counter() - start
 
     t = time.perf_counter()
-    config = CAMPConfig(latent_dim=cell.latent_dim, n_options=data.n_options, noise_std=cell.noise_std,
-                        encoder=cell.encoder)
-    batches = camp_batches(data)
-    batches["reward"] = batches["reward"] * np.float32(cell.reward_scale)
-    model = camp(config, data.obs_shape, input_mean=data.obs.mean(0))
-    fitted = fit(model.loss, model.init, batches, steps=cell.camp_steps, batch_size=cell.batch_size,
-                 seeds=cell.seeds, learning_rate=cell.learning_rate, progress=progress, desc="CAMP")
+    model, fitted = train_camp(cell, data, progress=progress)
     timing["camp"] = time.perf_counter() - t
     per_seed = [jax.tree_util.tree_map(lambda x, i=i: x[i], fitted.params) for i in range(len(cell.seeds))]
 
@@ -552,7 +615,7 @@ def run_cell(cell: CAMPCell, progress: bool = True) -> dict[str, Any]:
 
     t = time.perf_counter()
     goals = pinball_goals(cell.layout, cell.n_goals, cell.goal_radius)
-    curves = [[_plan_one(cell, model, params, data, goal, seed, progress) for goal in goals]
+    curves = [[_plan_one(cell, model, params, data, goal, seed) for goal in goals]
               for seed, params in zip(cell.seeds, per_seed, strict=True)]
     timing["planning"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - start
