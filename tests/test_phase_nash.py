@@ -127,7 +127,10 @@ def test_chapter6_cells_protocol():
     assert tuned.pretrain.config_hash == load_result("ch3_taxi_acf_tuned")["config"]["config_hash"]  # Chapter 3's cell
     curves = [c.name for c in runs("full", methods=["curve"])]
     assert curves == [f"ch6_curve_cube_{n}_k{k}" for n in ("double", "triple") for k in ("1", "1_5", "1_5_10")]
-    assert [c.name for c in runs("full")] == [c.name for c in full] + curves
+    objectives = [c.name for c in runs("full", methods=["objectives"])]
+    assert objectives == ["ch6_cube_double_nms_objectives", "ch6_cube_triple_nms_objectives"]
+    assert [c.name for c in runs("full")] == [c.name for c in full] + curves + objectives
+    assert runs("quick", methods=["objectives"]) == []  # full mode only
     assert isinstance(quick[0], TaxiPhaseCell) and isinstance(quick[1], CubeCell)
     assert quick[1].config_hash != full[1].config_hash
     assert quick[1].config_hash == runs("quick", domains=["cube-double"])[0].config_hash

@@ -36,7 +36,7 @@ from actlib.experiments.factorization import FactorizationCell, make_cell, summa
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["THESIS_TABLE_6_1", "THESIS_TABLE_6_2", "TAXI_RIDING", "TaxiPhaseCell", "CubeCell", "runs",
-           "PLAN", "CubeProblem", "cube_problem", "encoder_signals", "adapter_scores", "score_cube_seed", "make_taxi_cell", "make_tuned_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
+           "PLAN", "CubeProblem", "cube_problem", "encoder_signals", "adapter_scores", "train_cube", "score_cube_seed", "make_taxi_cell", "make_tuned_taxi_cell", "make_cube_cell", "cube_batch", "block_scores", "phase_toy_signals", "run_phase_toy", "TOY_FACTORS"]
 
 # Thesis Table 6.1: Taxi (K = 6), corrected nonlinear R² per checkpoint seed (106, 107, 108, 110)
 # and the mean ± std the thesis prints.
@@ -349,10 +349,13 @@ def encoder_signals(problem: CubeProblem, params, *, seed: int, timing: dict[str
 
 
 def adapter_scores(problem: CubeProblem, z, signals, *, seed: int, adapter_steps: int, adapter_batch_size: int,
-                   adapter_learning_rate: float, progress: bool = False,
+                   adapter_learning_rate: float, objective: str = "phase_nash", progress: bool = False,
                    timing: dict[str, float] | None = None) -> dict[str, Any]:
     """The phase-conditioned Nash adapter fitted on ``signals`` (:func:`encoder_signals`), applied to
-    the latents ``z`` and block-scored (the "+ NMS-ACF" column); ``timing`` gains ``adapter`` and ``score``."""
+    the latents ``z`` and block-scored (the "+ NMS-ACF" column); ``timing`` gains ``adapter`` and ``score``.
+
+    ``objective``: how the phases' players are combined (:data:`actlib.methods.phase_nash.PHASE_OBJECTIVES`;
+    Eq. 6.12's ``"phase_nash"`` is NMS-ACF's)."""
     from actlib.methods.phase_nash import PhaseNashConfig, phase_nash, stratify
     from actlib.train import fit
 
@@ -360,7 +363,8 @@ def adapter_scores(problem: CubeProblem, z, signals, *, seed: int, adapter_steps
     start = time.perf_counter()
     n_factors, d_a, n_signal = len(problem.blocks), problem.batch["action"].shape[-1], len(problem.phase_index)
     arrays, freq = stratify(signals, problem.phase_index, n_phases=len(problem.present), rows=n_signal, seed=seed)
-    adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(problem.present), tuple(float(f) for f in freq), block=3))
+    adapter = phase_nash(PhaseNashConfig(n_factors, d_a, len(problem.present), tuple(float(f) for f in freq), block=3,
+                                         objective=objective))
     fitted = fit(adapter.loss, adapter.init, arrays, steps=adapter_steps, batch_size=min(adapter_batch_size, n_signal),
                  seed=seed, learning_rate=adapter_learning_rate, progress=progress, desc=f"phase Nash seed {seed}")
     timing["adapter"] = timing.get("adapter", 0.0) + time.perf_counter() - start
@@ -392,9 +396,10 @@ def score_cube_seed(problem: CubeProblem, params, *, seed: int, adapter_steps: i
                                    adapter_learning_rate=adapter_learning_rate, progress=progress, timing=timing)
 
 
-def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
-    import jax
-
+def train_cube(cell: CubeCell, progress: bool = False):
+    """``cell``'s problem (:func:`cube_problem`, scored on seed ``data_seed + 1``) and its energy
+    model trained for every seed at once. Returns ``(problem, fitted, timing)`` (:func:`actlib.train.fit`'s
+    result; ``timing`` holds ``collect`` and ``train`` seconds)."""
     from actlib.train import fit
 
     start = time.perf_counter()
@@ -406,6 +411,13 @@ def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
     result = fit(method.loss, method.init, problem.batch, steps=cell.steps, batch_size=cell.batch_size, seeds=cell.seeds,
                  learning_rate=cell.learning_rate, progress=progress, desc=f"NMS-ACF energies on {cell.env_name}")
     timing["train"] = result.wall_time_s
+    return problem, result, timing
+
+
+def _run_cube(cell: CubeCell, progress: bool) -> dict[str, Any]:
+    import jax
+
+    problem, result, timing = train_cube(cell, progress)
     timing.update(signals=0.0, adapter=0.0, score=0.0)
     rows: dict[str, list[dict[str, Any]]] = {"acf": [], "nms_acf": []}
     for index, seed in enumerate(cell.seeds):
@@ -466,7 +478,8 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
 
     ``methods``: ``"nms"`` selects the tables' cells (each runs all the methods of its table),
     ``"curve"`` the cube energies' learning curves and κ ablation
-    (:mod:`actlib.experiments.nms_curves`, full mode only); None selects both. Quick mode: Taxi ACF
+    (:mod:`actlib.experiments.nms_curves`, full mode only), ``"objectives"`` the cube adapters'
+    objective control (:mod:`actlib.experiments.nms_objectives`, full mode only); None selects all. Quick mode: Taxi ACF
     3k steps and 1 seed (the same pretraining budget as Chapter 3's quick Taxi cell), 500 adapter
     steps; cube-double only, 3k collected steps, κ ∈ {1, 5}, 300 energy steps. Full mode (ours,
     sized to about an hour on the book's shared 2-core CPU): Taxi 3k ACF steps with two seeds
@@ -476,11 +489,12 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
     """
     from actlib.config import mode as current_mode
     from actlib.experiments.nms_curves import curve_cells
+    from actlib.experiments.nms_objectives import make_objectives_cell
 
     mode = check_mode(mode) if mode is not None else current_mode()
     chosen = set(methods) if methods is not None else set(PLAN_METHODS)
     if chosen - set(PLAN_METHODS):
-        raise KeyError(f"Chapter 6's methods are {list(PLAN_METHODS)} (the tables' cells, the cube curves); "
+        raise KeyError(f"Chapter 6's methods are {list(PLAN_METHODS)} (the tables' cells, the cube curves, the cube adapters' objectives); "
                        f"got {methods}")
     wanted = tuple(domains) if domains is not None else by_mode(("taxi", "cube-double"), DOMAINS, current=mode)
     unknown = set(wanted) - set(DOMAINS)
@@ -496,11 +510,13 @@ def runs(mode: Mode | str | None = None, domains: Sequence[str] | None = None,
             out.append(make_cube_cell(domain, mode))
     if "curve" in chosen and mode == "full":
         out += curve_cells(wanted)
+    if "objectives" in chosen and mode == "full":
+        out += [make_objectives_cell(d) for d in wanted if d != "taxi"]
     return out
 
 
 #: The names ``--methods`` selects Chapter 6's runs by (:func:`runs`).
-PLAN_METHODS = ("nms", "curve")
+PLAN_METHODS = ("nms", "curve", "objectives")
 PLAN = ChapterPlan("ch6", domains=DOMAINS, methods=PLAN_METHODS, runs=runs)
 
 

@@ -1,0 +1,46 @@
+"""Chapter 6's cube objective control (:mod:`actlib.experiments.nms_objectives`)."""
+
+import dataclasses
+
+import pytest
+
+from actlib.experiments.nms import _run_cube, make_cube_cell
+from actlib.experiments.nms_objectives import CubeObjectivesCell, lowers_off_max, run_objectives
+from actlib.methods.phase_nash import PHASE_OBJECTIVES
+
+
+def _tiny_cube():
+    return dataclasses.replace(make_cube_cell("cube-double", "quick"), n_train=400, n_eval=300, steps=5,
+                               adapter_steps=3, n_signal=64)
+
+
+def test_objectives_cell_checks_its_arguments_and_names_its_config():
+    cube = _tiny_cube()
+    cell = CubeObjectivesCell(cube=cube)
+    assert cell.name == "ch6_cube_double_nms_objectives" and cell.seeds == cube.seeds and cell.steps == cube.steps
+    assert cell.objectives == PHASE_OBJECTIVES
+    assert cell.config_hash != CubeObjectivesCell(cube=cube, objectives=("phase_nash",)).config_hash
+    assert cell.config_hash != CubeObjectivesCell(cube=dataclasses.replace(cube, adapter_steps=4)).config_hash
+    with pytest.raises(ValueError, match="objectives"):
+        CubeObjectivesCell(cube=cube, objectives=("phase_nash", "sum"))
+    with pytest.raises(ValueError, match="objectives"):
+        CubeObjectivesCell(cube=cube, objectives=())
+    with pytest.raises(TypeError, match="cube"):
+        CubeObjectivesCell(cube="cube-double")
+
+
+def test_the_phase_product_replicates_table_6_2s_cell():
+    """Same data, energies, signals and adapter budget: the encoder's and Eq. 6.12's scores are
+    the table cell's, and every objective is scored on every seed."""
+    cube = _tiny_cube()
+    table = _run_cube(cube, progress=False)
+    values = run_objectives(CubeObjectivesCell(cube=cube), progress=False)
+    for score in ("diag", "off_mean", "off_max"):
+        assert values["summary"][f"acf_{score}"] == table["summary"][f"acf_{score}"]
+        assert values["summary"][f"phase_nash_{score}"] == table["summary"][f"nms_acf_{score}"]
+    moves = lowers_off_max(values)
+    assert set(moves) == set(PHASE_OBJECTIVES)
+    for name, move in moves.items():
+        assert move["seeds"] == len(cube.seeds) and 0 <= move["lowered_on"] <= move["seeds"]
+        assert move["change"] == pytest.approx(move["adapted"] / move["acf"] - 1.0)
+        assert move["adapted"] == pytest.approx(values["summary"][f"{name}_off_max"][0])
