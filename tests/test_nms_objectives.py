@@ -44,3 +44,19 @@ def test_the_phase_product_replicates_table_6_2s_cell():
         assert move["seeds"] == len(cube.seeds) and 0 <= move["lowered_on"] <= move["seeds"]
         assert move["change"] == pytest.approx(move["adapted"] / move["acf"] - 1.0)
         assert move["adapted"] == pytest.approx(values["summary"][f"{name}_off_max"][0])
+
+
+@pytest.mark.parametrize("env_name", ["cube-double", "cube-triple"])
+def test_stored_cube_cells_were_computed_on_the_data_collected_today(env_name):
+    """A config hash names the settings, not the collector's code: the stored Table 6.2 cell must
+    hold the phase counts of the training data the current code collects (cells stored from an
+    older collector once read as current)."""
+    import numpy as np
+
+    from actlib.envs.cube import collect_cube
+    from actlib.results import load_result
+
+    cell = make_cube_cell(env_name, "full")
+    counts = np.bincount(collect_cube(env_name, cell.n_train, seed=cell.data_seed).phase).tolist()
+    stored = load_result(cell.name)["values"]["phase_counts_train"]
+    assert counts == stored[:len(counts)] and not any(stored[len(counts):])

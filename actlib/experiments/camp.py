@@ -22,7 +22,8 @@ One :class:`CAMPCell` is one domain at one budget. :func:`run_cell`
    model's one-option error on held-out executions (:func:`transition_error`).
 
 What differs from the thesis, on purpose and said in the chapter: the ground DDQN baseline
-observes the true state ``(x, y, ẋ, ẏ)`` instead of pixels (a *stronger* baseline); budgets are
+observes the true state ``(x, y, ẋ, ẏ)`` instead of pixels (a *stronger* baseline;
+:mod:`actlib.experiments.camp_controls` also runs it on pixels and on CAMP's latents); budgets are
 far smaller (this runs on a 2-core CPU); DreamerV2/V3 are not run. On Antmaze only the
 representation is studied (:class:`AntmazeCell`: MI matrix, Fig. 5.2b, and the MDS projection,
 Fig. 5.1), in full mode; no planning.
