@@ -55,7 +55,12 @@ def test_controls_cell_checks_its_arguments_and_names_its_config():
     with pytest.raises(TypeError, match="base"):
         CAMPControlsCell(base={"seeds": (0,)})
     full = [run.name for run in ch5.runs("full", domains=["pinball"])]
-    assert full == ["ch5_pinball_camp", "ch5_pinball_camp_controls"]
+    assert full == ["ch5_pinball_camp", "ch5_pinball_camp_controls", "ch5_pinball_camp_controls_validation"]
+    validation = ch5.runs("full", domains=["pinball"])[2]
+    assert not set(validation.seeds) & set(ch5.make_cell(mode="full").seeds)  # never the reported seeds
+    assert CAMPControlsCell(base=base, short_options=2, split="validation").config_hash != cell.config_hash
+    with pytest.raises(ValueError, match="split"):
+        CAMPControlsCell(base=base, short_options=2, split="../x")
     assert [run.name for run in ch5.runs("quick", methods=["controls"])] == []  # full mode only
 
 

@@ -168,7 +168,7 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     """Chapter 5's runs (``python -m actlib.reproduce ch5``): per domain the main cell (method
     ``camp``); in full mode also Antmaze and, on Pinball, the controlled runs (method ``controls``,
     :mod:`actlib.experiments.camp_controls`), unless ``domains`` / ``methods`` choose."""
-    from actlib.experiments.camp_controls import make_controls_cell
+    from actlib.experiments.camp_controls import make_controls_cell, make_validation_cell
 
     unknown = [m for m in (methods or ()) if m not in METHODS]
     if unknown:
@@ -187,7 +187,7 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         if "camp" in wanted:
             out.append(make_cell(d, mode=mode))
         if "controls" in wanted and full:
-            out.append(make_controls_cell())
+            out += [make_controls_cell(), make_validation_cell()]
     return out
 
 

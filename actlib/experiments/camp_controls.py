@@ -42,7 +42,7 @@ from actlib.experiments.camp import (
     train_camp,
 )
 
-__all__ = ["CONTROLS", "CAMPControlsCell", "make_controls_cell", "run_controls", "final_success", "paired_gap"]
+__all__ = ["CONTROLS", "VALIDATION_SEEDS", "CAMPControlsCell", "make_controls_cell", "make_validation_cell", "run_controls", "final_success", "paired_gap"]
 
 #: The controls a :class:`CAMPControlsCell` can run (module docstring).
 CONTROLS: tuple[str, ...] = ("camp", "camp_mean", "camp_short", "ddqn_state", "ddqn_latent", "ddqn_pixels")
@@ -57,11 +57,14 @@ class CAMPControlsCell(_CAMPRun):
             planning budget every control shares (its seeds and goal count select the pairs).
         controls: any of :data:`CONTROLS`, each run on every (seed, goal).
         short_options: imagined options per episode of ``camp_short``.
+        split: ``""`` for the controls read beside the reported cell, or a name (e.g.
+            ``"validation"``: seeds the reported cell never uses) that becomes the result name's suffix.
     """
 
     base: CAMPCell = dataclasses.field(default_factory=CAMPCell)
     controls: tuple[str, ...] = CONTROLS
     short_options: int = 10
+    split: str = ""
 
     def __post_init__(self):
         if not isinstance(self.base, CAMPCell):
@@ -69,6 +72,8 @@ class CAMPControlsCell(_CAMPRun):
         unknown = [c for c in self.controls if c not in CONTROLS]
         if unknown or not self.controls or len(set(self.controls)) != len(self.controls):
             raise ValueError(f"controls must be distinct names from {CONTROLS}; got {self.controls!r}")
+        if self.split and not self.split.isidentifier():
+            raise ValueError(f"split must be empty or a name of letters, digits and _; got {self.split!r}")
         if not 1 <= self.short_options <= self.base.max_options:
             raise ValueError(f"short_options must lie in [1, base.max_options = {self.base.max_options}]; "
                              f"got {self.short_options}")
@@ -83,14 +88,19 @@ class CAMPControlsCell(_CAMPRun):
 
     @property
     def name(self) -> str:
-        return f"ch5_{self.base.domain}_camp_controls"
+        return f"ch5_{self.base.domain}_camp_controls" + (f"_{self.split}" if self.split else "")
 
     def as_config(self) -> dict[str, Any]:
-        return {"base": self.base.as_config(), "controls": list(self.controls), "short_options": self.short_options}
+        config = {"base": self.base.as_config(), "controls": list(self.controls), "short_options": self.short_options}
+        return {**config, "split": self.split} if self.split else config
 
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """:func:`run_controls` (not resumable: ``resume`` is ignored)."""
         return run_controls(self, progress=progress)
+
+
+#: Seeds of the validation controls: none of them is among the reported cell's seeds (0-4).
+VALIDATION_SEEDS: tuple[int, ...] = (5, 6, 7)
 
 
 def make_controls_cell(seeds=(0, 1, 2), n_goals: int = 4, **overrides) -> CAMPControlsCell:
@@ -100,6 +110,13 @@ def make_controls_cell(seeds=(0, 1, 2), n_goals: int = 4, **overrides) -> CAMPCo
     from actlib.experiments.camp import make_cell
 
     return CAMPControlsCell(base=make_cell("pinball", mode="full", seeds=seeds, n_goals=n_goals), **overrides)
+
+
+def make_validation_cell() -> CAMPControlsCell:
+    """Algorithm 3 against its best-looking change (``camp_mean``) on :data:`VALIDATION_SEEDS`: a
+    change is adopted for the reported cell only if it also wins on seeds that cell never uses.
+    About 20 minutes on one core."""
+    return make_controls_cell(seeds=VALIDATION_SEEDS, controls=("camp", "camp_mean"), split="validation")
 
 
 def _pixels(cell: CAMPCell):
