@@ -289,7 +289,8 @@ def test_stored_results_record_their_seeds(name):
     assert len(set(seeds)) == len(seeds)
     config = record["config"]
     # the seeds sit at the top, or in the nested cell a run wraps (a Nash cell's pretraining, a
-    # defaults trial's cell)
-    configured = config.get("seeds", config.get("pretrain", config.get("cell", {})).get("seeds"))
+    # defaults trial's cell, a control's base cell, an objective control's cube cell)
+    wrapped = next((config[key] for key in ("pretrain", "cell", "base", "cube") if key in config), {})
+    configured = config.get("seeds", wrapped.get("seeds"))
     assert configured is not None and list(configured) == seeds, f"config seeds {configured} != {seeds}"
     assert set(_per_seed_seeds(record["values"])) <= set(seeds)
