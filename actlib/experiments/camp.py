@@ -402,17 +402,17 @@ def _in_goal(states, goal) -> np.ndarray:
     return np.hypot(states[:, 0] - goal[0], states[:, 1] - goal[1]) < goal[2]
 
 
-def _encoder(model, params, cell: CAMPCell):
+def _frames(cell: CAMPCell):
+    """``frames(states [B, 4], rng) -> float32 [B, 32, 32]``: the noisy frames CAMP's encoder reads."""
     from actlib.envs.pinball import load_layout, render_observations
 
     layout = load_layout(cell.layout)
-    encode = jax.jit(model.encode)
+    return lambda states, rng: render_observations(rng, layout, states, size=32, noise_std=0.05)
 
-    def observe(states, rng):
-        pixels = render_observations(rng, layout, states, size=32, noise_std=0.05)
-        return np.asarray(encode(params, jnp.asarray(pixels)))
 
-    return observe
+def _encoder(model, params, cell: CAMPCell):
+    frames, encode = _frames(cell), jax.jit(model.encode)
+    return lambda states, rng: np.asarray(encode(params, jnp.asarray(frames(states, rng))))
 
 
 def _rollout(env, agent, params, decisions: int, *, epsilon: float, seed: int):

@@ -35,6 +35,7 @@ from actlib.experiments.camp import (
     CAMPCell,
     _CAMPRun,
     _encoder,
+    _frames,
     camp_agent_curve,
     collect_options,
     ground_ddqn_curve,
@@ -121,10 +122,8 @@ def make_validation_cell() -> CAMPControlsCell:
 
 def _pixels(cell: CAMPCell):
     """``observe(states, rng)``: the flattened noisy frames CAMP's encoder reads (``float32 [B, 1024]``)."""
-    from actlib.envs.pinball import load_layout, render_observations
-
-    layout = load_layout(cell.layout)
-    return lambda states, rng: render_observations(rng, layout, states, size=32, noise_std=0.05).reshape(len(states), -1)
+    frames = _frames(cell)
+    return lambda states, rng: frames(states, rng).reshape(len(states), -1)
 
 
 def _one_control(control: str, cell: CAMPControlsCell, model, params, data, goal, seed: int) -> dict[str, Any]:
@@ -167,7 +166,8 @@ def run_controls(cell: CAMPControlsCell, progress: bool = True) -> dict[str, Any
         if progress:
             print(f"{control}: final success {final_success(out[control]).mean():.3f} ({timing[control]:.0f} s)", flush=True)
     timing["total"] = time.perf_counter() - start
-    summary = {name: {"success": [float(final_success(rows).mean()), float(final_success(rows).std())],
+    finals = {name: final_success(rows) for name, rows in out.items()}
+    summary = {name: {"success": [float(finals[name].mean()), float(finals[name].std())],
                       "ground_steps": float(np.mean([[g["curve"][-1][0] for g in row] for row in rows]))}
                for name, rows in out.items()}
     return {"controls": out, "summary": summary, "goals": goals.tolist(), "pretrain_steps": float(data.duration.sum()),
