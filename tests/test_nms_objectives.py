@@ -60,3 +60,25 @@ def test_stored_cube_cells_were_computed_on_the_data_collected_today(env_name):
     counts = np.bincount(collect_cube(env_name, cell.n_train, seed=cell.data_seed).phase).tolist()
     stored = load_result(cell.name)["values"]["phase_counts_train"]
     assert counts == stored[:len(counts)] and not any(stored[len(counts):])
+
+
+@pytest.mark.parametrize("tuned", [False, True])
+def test_stored_taxi_cells_were_computed_on_the_data_collected_today(tuned):
+    """Table 6.1's stored cells, like the cube cells, must come from today's collector: the
+    factor baselines b_j of the evaluation states they stored are recomputed from a fresh collection."""
+    import numpy as np
+
+    from actlib.experiments.factorization import cell_data
+    from actlib.experiments.nms import make_taxi_cell, make_tuned_taxi_cell
+    from actlib.metrics import baseline_r2
+    from actlib.results import load_result
+
+    cell = make_tuned_taxi_cell() if tuned else make_taxi_cell("full", seeds=(0, 1))
+    if cell is None:
+        pytest.skip("Chapter 3's Taxi ACF search has not picked a configuration")
+    pretrain = cell.pretrain
+    states = cell_data(pretrain, pretrain.n_eval, seed=pretrain.data_seed + 1).state
+    stored = load_result(cell.name)
+    assert stored["config"]["config_hash"] == cell.config_hash
+    np.testing.assert_allclose(baseline_r2(states, seed=pretrain.data_seed), stored["values"]["baseline_r2"],
+                               atol=1e-6)
