@@ -40,7 +40,7 @@ import numpy as np
 
 from actlib import checks
 
-__all__ = ["LatentBatchEnv", "LatentGoal", "LatentOptionEnv", "abstract_state", "abstract_state_dim"]
+__all__ = ["LatentBatchEnv", "LatentGoal", "LatentOptionEnv", "abstract_state", "abstract_state_dim", "initiation_mask"]
 
 
 def abstract_state_dim(latent_dim: int, n_options: int) -> int:
@@ -154,7 +154,10 @@ def _predictor(model, goal_fn, goal_reward: float, sample: bool, threshold: floa
     return jax.jit(predict)
 
 
-def _initial_mask(model, threshold: float):
+def initiation_mask(model, threshold: float = 0.5):
+    """``mask_of(params, z [B, d_z]) -> bool [B, n_options]``, jitted: the options CAMP's initiation
+    model ``I_φ`` holds executable at ``z`` (probability above ``threshold``); every option where none is."""
+
     def mask_of(params, z):
         mask = model.initiation(params, z) > threshold
         return jnp.where(mask.any(-1, keepdims=True), mask, True)
@@ -209,7 +212,7 @@ class LatentOptionEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
         self.action_space = gym.spaces.Discrete(self.n_options)
         self._predict = _predictor(model, goal.contains_fn(), float(goal_reward), bool(sample), float(mask_threshold))
-        self._mask_of = _initial_mask(model, float(mask_threshold))
+        self._mask_of = initiation_mask(model, float(mask_threshold))
         self._state: tuple[np.ndarray, int, np.ndarray] | None = None
         self._mask: np.ndarray | None = None
         self._count = 0
@@ -264,7 +267,7 @@ class LatentBatchEnv:
         self.n_envs, self.max_options = int(n_envs), int(max_options)
         self.obs_dim = abstract_state_dim(self.latent_dim, self.n_options)
         self._predict = _predictor(model, goal.contains_fn(), float(goal_reward), bool(sample), float(mask_threshold))
-        self._mask_of = _initial_mask(model, float(mask_threshold))
+        self._mask_of = initiation_mask(model, float(mask_threshold))
         self._rng = np.random.default_rng(0)
 
     def _starts(self, n: int):

@@ -50,10 +50,11 @@ import gymnasium as gym
 import numpy as np
 
 from actlib import checks
-from actlib.envs.options import OptionTransitions
+from actlib.envs.options import BatchStep, OptionTransitions
 
 __all__ = ["TD3Actor", "load_td3_actor", "actor_forward", "AntmazeConfig", "Antmaze", "AntmazeOptionEnv",
-           "collect_antmaze_options", "maze_xy", "OPTION_NAMES", "OPTION_DIRECTIONS", "FACTOR_NAMES"]
+           "AntmazeOptionBatch", "maze_goals", "in_goal", "collect_antmaze_options", "maze_xy", "OPTION_NAMES",
+           "OPTION_DIRECTIONS", "FACTOR_NAMES"]
 
 ENV_ID = "antmaze-medium-v0"
 OPTION_NAMES = ("+x", "+y", "-x", "-y", "+x+y", "-x-y", "+x-y", "-x+y")
@@ -402,6 +403,99 @@ class AntmazeOptionEnv(gym.Env):
         info = self._info(out.next_obs)
         info.update(duration=out.duration, success=out.success, flipped=out.flipped, reached_goal=out.reached_goal)
         return out.next_obs.astype(np.float32), out.reward, bool(terminated), bool(truncated), info
+
+
+def maze_goals(n: int, radius: float, *, seed: int = 123, ant: Antmaze | None = None) -> np.ndarray:
+    """``float [n, 3]`` goal disks ``(x, y, radius)`` at the centres of ``n`` distinct free cells of the
+    maze, drawn without replacement with ``seed`` (the medium maze has 24 free cells).
+
+    Raises:
+        ValueError: ``n`` exceeds the free cells, or ``radius`` is not in ``(0, maze unit / 2]``
+            (a larger disk would reach into the walls around its cell).
+    """
+    n = checks.positive_int("n", n)
+    radius = checks.positive("radius", radius)
+    ant = ant if ant is not None else Antmaze()
+    unit = float(ant.env._maze_unit)
+    if radius > unit / 2:
+        raise ValueError(f"radius must be at most half a maze cell ({unit / 2}); got {radius}")
+    free = np.argwhere(np.asarray(ant.env.maze_map) == 0)
+    if n > len(free):
+        raise ValueError(f"n must be at most the maze's {len(free)} free cells; got {n}")
+    cells = free[np.random.default_rng(seed).permutation(len(free))[:n]]
+    centres = np.stack([cells[:, 1] * unit - ant.env._offset_x, cells[:, 0] * unit - ant.env._offset_y], axis=1)
+    return np.concatenate([centres, np.full((n, 1), radius)], axis=1)
+
+
+def in_goal(states: np.ndarray, goal) -> np.ndarray:
+    """``bool [n]``: whether the maze positions of ant states ``[n, 29]`` lie in ``goal = (x, y, r)``."""
+    x, y, r = _check_goal(goal)
+    xy = maze_xy(states)
+    return np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= r
+
+
+class AntmazeOptionBatch:
+    """``n_envs`` Antmaze episodes executing options, with the batch protocol of :mod:`actlib.ddqn`.
+
+    One simulator serves every episode: each keeps a MuJoCo snapshot, restored before its option
+    runs (MuJoCo is deterministic, so this is the same as one simulator per episode). Reward
+    ``reward_scale · (r^γ + γ^i goal_reward)``: the option's step costs, plus the goal reward when the
+    ant enters ``goal``. ``terminated`` when it does; ``truncated`` after ``max_options`` options or
+    when the ant turned upside down (it cannot move any more, but its episode is not a success and
+    must not stop the bootstrap as if the task were over). The mask allows every option: the true
+    initiation set costs 8 probe runs per decision (:meth:`Antmaze.probe`). Episodes start at
+    exploring starts (:meth:`Antmaze.reset`).
+
+    Args:
+        goal: ``(x, y, radius)``.
+        observe: ``observe(states [B, 29], rng) -> float32 [B, obs_dim]`` (default: the state).
+        ant: the :class:`Antmaze` to simulate with (default: a new one).
+    """
+
+    def __init__(self, goal, *, n_envs: int, max_options: int, reward_scale: float, goal_reward: float,
+                 observe=None, obs_dim: int = 29, ant: Antmaze | None = None):
+        self.goal = _check_goal(goal)
+        self.n_envs = checks.positive_int("n_envs", n_envs)
+        self.max_options = checks.positive_int("max_options", max_options)
+        self.reward_scale = float(checks.positive("reward_scale", reward_scale))
+        self.goal_reward = float(checks.finite("goal_reward", goal_reward))
+        self.ant = ant if ant is not None else Antmaze()
+        self.n_options, self.obs_dim = len(OPTION_NAMES), checks.positive_int("obs_dim", obs_dim)
+        self.observe = observe or (lambda s, _rng: s.astype(np.float32))
+        self._rng = np.random.default_rng(0)
+
+    def _start(self) -> tuple[np.ndarray, np.ndarray]:
+        state = self.ant.reset(self._rng)
+        return state, self.ant.snapshot()
+
+    def reset(self, seed: int):
+        self._rng = np.random.default_rng(checks.seed("seed", seed))
+        states, self._snapshots = (np.stack(a) for a in zip(*(self._start() for _ in range(self.n_envs)), strict=True))
+        self._count = np.zeros(self.n_envs, np.int64)
+        return self.observe(states.astype(np.float32), self._rng), np.ones((self.n_envs, self.n_options), bool)
+
+    def step(self, options) -> BatchStep:
+        options = checks.as_index("options", options, high=self.n_options)
+        if options.shape != (self.n_envs,):
+            raise ValueError(f"options must be int [n_envs] = [{self.n_envs}]; got shape {options.shape}")
+        next_states = np.empty((self.n_envs, 29), np.float32)
+        reward, duration = np.empty(self.n_envs, np.float32), np.empty(self.n_envs, np.float32)
+        reached, flipped = np.zeros(self.n_envs, bool), np.zeros(self.n_envs, bool)
+        for i, option in enumerate(options):
+            self.ant.restore(self._snapshots[i])
+            out = self.ant.run_option(int(option), goal=self.goal, goal_reward=self.goal_reward)
+            self._snapshots[i] = self.ant.snapshot()
+            next_states[i], reward[i], duration[i] = out.next_obs, self.reward_scale * out.reward, out.duration
+            reached[i], flipped[i] = out.reached_goal, out.flipped
+        self._count += 1
+        truncated = ((self._count >= self.max_options) | flipped) & ~reached
+        next_obs = self.observe(next_states, self._rng)
+        obs, mask = next_obs.copy(), np.ones((self.n_envs, self.n_options), bool)
+        for i in np.flatnonzero(reached | truncated):
+            state, self._snapshots[i] = self._start()
+            obs[i] = self.observe(state[None].astype(np.float32), self._rng)[0]
+            self._count[i] = 0
+        return BatchStep(next_obs, reward, duration, reached, truncated, mask.copy(), obs, mask)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -33,14 +33,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from actlib.abstract_mdp import LatentBatchEnv, LatentGoal, abstract_state
+from actlib.abstract_mdp import LatentBatchEnv, LatentGoal, abstract_state, initiation_mask
 from actlib.config import Mode, by_mode, check_mode
 from actlib.ddqn import BatchStep, DDQNConfig, ddqn, evaluate, train_ddqn
 from actlib.experiments.protocol import ChapterPlan, Run
@@ -49,10 +49,10 @@ from actlib.metrics import mi_matrix
 from actlib.train import fit
 
 __all__ = ["AntmazeCell", "run_antmaze_cell", "CAMPCell", "DOMAINS", "METHODS", "THESIS_FIG_5_3", "THESIS_FIG_5_2", "PinballOptionBatch", "curve_arrays",
-           "TupleBatch", "camp_agent_curve", "ground_ddqn_curve", "train_camp", "goal_accuracy", "transition_error", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
+           "TupleBatch", "ModelMaskedBatch", "GroundTask", "pinball_task", "camp_agent_curve", "ground_ddqn_curve", "train_camp", "goal_accuracy", "transition_error", "runs", "PLAN", "make_cell", "run_cell", "collect_options", "pinball_goals"]
 
 DOMAINS = ("pinball",)
-METHODS = ("camp", "controls")
+METHODS = ("camp", "controls", "planning")
 
 #: Thesis Fig. 5.3a (Pinball, 8 goals x 5 seeds): read off the published plot, qualitatively only:
 #: planning in the abstract model reaches "similar performance" to DDQN in the ground MDP while
@@ -166,8 +166,11 @@ def make_cell(domain: str = "pinball", *, mode: Mode | None = None, seeds: Seque
 
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[_CAMPRun]:
     """Chapter 5's runs (``python -m actlib.reproduce ch5``): per domain the main cell (method
-    ``camp``); in full mode also Antmaze and, on Pinball, the controlled runs (method ``controls``,
-    :mod:`actlib.experiments.camp_controls`), unless ``domains`` / ``methods`` choose."""
+    ``camp``); in full mode also Antmaze (its representation cell, method ``camp``, and the five
+    seeds of its planning curves, method ``planning``, :mod:`actlib.experiments.camp_antmaze`) and,
+    on Pinball, the controlled runs (method ``controls``, :mod:`actlib.experiments.camp_controls`),
+    unless ``domains`` / ``methods`` choose."""
+    from actlib.experiments.camp_antmaze import make_planning_cells
     from actlib.experiments.camp_controls import make_controls_cell, make_validation_cell
 
     unknown = [m for m in (methods or ()) if m not in METHODS]
@@ -182,7 +185,10 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     out: list[_CAMPRun] = []
     for d in chosen:
         if d == "antmaze":
-            out.append(AntmazeCell(seeds=_seeds(check_mode(mode))))
+            if "camp" in wanted:
+                out.append(AntmazeCell(seeds=_seeds(check_mode(mode))))
+            if "planning" in wanted and full:
+                out += make_planning_cells(_seeds("full"))
             continue
         if "camp" in wanted:
             out.append(make_cell(d, mode=mode))
@@ -388,6 +394,62 @@ class TupleBatch:
         return out._replace(next_obs=next_obs, obs=obs)
 
 
+class ModelMaskedBatch:
+    """A batch environment whose observations are latents, with every mask replaced by the one CAMP's
+    initiation model predicts for them (``I_φ(z) > 0.5``, all options where none passes): how CAMP's
+    agent acts on the ground where the true initiation sets are not observed (Antmaze)."""
+
+    def __init__(self, inner, model, params):
+        self.inner, self.params = inner, params
+        self.n_envs, self.n_options, self.obs_dim = inner.n_envs, inner.n_options, inner.obs_dim
+        self._mask_of = initiation_mask(model)
+
+    def _mask(self, z):
+        return np.asarray(self._mask_of(self.params, jnp.asarray(z)))
+
+    def reset(self, seed: int):
+        z, _ = self.inner.reset(seed)
+        return z, self._mask(z)
+
+    def step(self, options) -> BatchStep:
+        out = self.inner.step(options)
+        return out._replace(next_mask=self._mask(out.next_obs), mask=self._mask(out.obs))
+
+
+class GroundTask(NamedTuple):
+    """The ground side of Algorithm 3 on one domain: what :func:`camp_agent_curve` and
+    :func:`ground_ddqn_curve` need besides a cell's budget.
+
+    Attributes:
+        batch: ``batch(goal, *, n_envs, observe, obs_dim) -> batch option environment`` with the
+            cell's reward scale and option limit (``observe(states, rng)`` maps ground states to
+            what the agent sees).
+        view: ``view(states [B, d], rng) -> what CAMP's encoder reads`` (frames, or the state).
+        in_goal: ``in_goal(states [B, d], goal) -> bool [B]``.
+        goal_state: ``goal_state(goal) -> float [1, d]``, a ground state at the goal's centre.
+        model_mask: CAMP's agent on the ground takes its options' masks from its initiation model
+            (:class:`ModelMaskedBatch`) instead of the environment's.
+    """
+
+    batch: Callable[..., Any]
+    view: Callable[[np.ndarray, np.random.Generator], np.ndarray]
+    in_goal: Callable[[np.ndarray, Any], np.ndarray]
+    goal_state: Callable[[Any], np.ndarray]
+    model_mask: bool = False
+
+
+def pinball_task(cell: CAMPCell, gamma: float) -> GroundTask:
+    """Pinball's :class:`GroundTask`: :class:`PinballOptionBatch` (true initiation sets as masks),
+    CAMP reading noisy 32×32 frames (:func:`_frames`), a goal state at rest at the disk's centre."""
+
+    def batch(goal, **kwargs):
+        return PinballOptionBatch(cell.layout, goal, max_options=cell.max_options, reward_scale=cell.reward_scale,
+                                  gamma=gamma, **kwargs)
+
+    return GroundTask(batch=batch, view=_frames(cell), in_goal=_in_goal,
+                      goal_state=lambda goal: np.array([[goal[0], goal[1], 0.0, 0.0]]))
+
+
 # ------------------------------------------------------------------------------------------------
 # The pipeline
 # ------------------------------------------------------------------------------------------------
@@ -410,9 +472,10 @@ def _frames(cell: CAMPCell):
     return lambda states, rng: render_observations(rng, layout, states, size=32, noise_std=0.05)
 
 
-def _encoder(model, params, cell: CAMPCell):
-    frames, encode = _frames(cell), jax.jit(model.encode)
-    return lambda states, rng: np.asarray(encode(params, jnp.asarray(frames(states, rng))))
+def _encoder(model, params, view):
+    """``observe(states, rng)``: CAMP's latents of what ``view(states, rng)`` shows its encoder."""
+    encode = jax.jit(model.encode)
+    return lambda states, rng: np.asarray(encode(params, jnp.asarray(view(states, rng))))
 
 
 def _rollout(env, agent, params, decisions: int, *, epsilon: float, seed: int):
@@ -440,14 +503,18 @@ def _plan_one(cell: CAMPCell, model, params, data, goal, seed: int) -> dict[str,
             "goal_labels_in_data": int(_in_goal(data.next_state, goal).sum()), "camp_rounds": diagnostics}
 
 
-def camp_agent_curve(cell: CAMPCell, model, params, data, goal, seed: int, *, sample: bool = True,
-                     imagined_max_options: int | None = None) -> tuple[list[tuple[float, float]], list[dict[str, Any]]]:
+def camp_agent_curve(cell, model, params, data, goal, seed: int, *, sample: bool = True,
+                     imagined_max_options: int | None = None,
+                     task: GroundTask | None = None) -> tuple[list[tuple[float, float]], list[dict[str, Any]]]:
     """Algorithm 3 for one (seed, goal): ``cell.rounds`` rounds of DDQN in the abstract task MDP, each
     followed by ground executions that label latents for ``G^φ_task`` and a ground evaluation.
 
     Args:
+        cell: the budget: ``rounds``, ``imagination_decisions``, ``rollout_decisions``, ``n_envs``,
+            ``n_eval``, ``max_options``, ``latent_dim`` (a :class:`CAMPCell`, or any cell with them).
         sample: imagined next latents drawn from ``T̂(· | z, o)`` (True, Algorithm 3) or its mean.
         imagined_max_options: options per imagined episode (default ``cell.max_options``, as on the ground).
+        task: the domain's :class:`GroundTask` (default: :func:`pinball_task`).
 
     Returns:
         ``(curve, diagnostics)``: ``(ground steps including the pretraining offset, ground success)``
@@ -455,26 +522,25 @@ def camp_agent_curve(cell: CAMPCell, model, params, data, goal, seed: int, *, sa
         (:func:`goal_accuracy`) on the round's fresh ground labels.
     """
     gamma = float(data.gamma)
-    observe = _encoder(model, params, cell)
+    task = task if task is not None else pinball_task(cell, gamma)
+    observe = _encoder(model, params, task.view)
     z_next = np.asarray(jax.jit(model.encode)(params, jnp.asarray(data.next_obs)))
     z_start = np.asarray(jax.jit(model.encode)(params, jnp.asarray(data.obs[::7])))
-    labels = _in_goal(data.next_state, goal)
+    labels = task.in_goal(data.next_state, goal)
     if not labels.any():  # no dataset execution entered the goal: seed the goal set with its centre
-        centre = observe(np.array([[goal[0], goal[1], 0.0, 0.0]]), np.random.default_rng(seed))
+        centre = observe(task.goal_state(goal), np.random.default_rng(seed))
         z_next, labels = np.concatenate([z_next, centre]), np.concatenate([labels, [True]])
     goal_model = LatentGoal(z_next, labels, k=3)
     imagined_options = cell.max_options if imagined_max_options is None else int(imagined_max_options)
 
-    ground_kwargs = dict(n_envs=cell.n_envs, max_options=cell.max_options, reward_scale=cell.reward_scale,
-                         gamma=gamma)
-    eval_kwargs = dict(ground_kwargs, n_envs=cell.n_eval)
-    camp_ground = TupleBatch(PinballOptionBatch(cell.layout, goal, observe=observe, obs_dim=cell.latent_dim,
-                                                **ground_kwargs), cell.latent_dim)
-    camp_eval = TupleBatch(PinballOptionBatch(cell.layout, goal, observe=observe, obs_dim=cell.latent_dim,
-                                              **eval_kwargs), cell.latent_dim)
+    def on_ground(n_envs: int):
+        env = task.batch(goal, n_envs=n_envs, observe=observe, obs_dim=cell.latent_dim)
+        return TupleBatch(ModelMaskedBatch(env, model, params) if task.model_mask else env, cell.latent_dim)
+
+    camp_ground, camp_eval = on_ground(cell.n_envs), on_ground(cell.n_eval)
     total_imagined = cell.rounds * cell.imagination_decisions
     agent = ddqn(DDQNConfig(gamma=gamma, epsilon_decay=max(1, total_imagined // 2), train_every=4,
-                            learning_starts=256), camp_ground.obs_dim, 4)
+                            learning_starts=256), camp_ground.obs_dim, camp_ground.n_options)
     pretrain_steps = float(data.duration.sum())
     state, buffer, decisions, ground_steps = None, None, 0, 0.0
     camp_curve, diagnostics = [], []
@@ -501,29 +567,30 @@ def camp_agent_curve(cell: CAMPCell, model, params, data, goal, seed: int, *, sa
     return camp_curve, diagnostics
 
 
-def ground_ddqn_curve(cell: CAMPCell, goal, seed: int, *, gamma: float, observe=None, obs_dim: int = 4,
-                      latent_dim: int | None = None) -> list[tuple[float, float]]:
+def ground_ddqn_curve(cell, goal, seed: int, *, gamma: float, observe=None, obs_dim: int = 4,
+                      latent_dim: int | None = None, task: GroundTask | None = None) -> list[tuple[float, float]]:
     """The baseline of §5.4.2: Double DQN over the same options in the ground MDP, evaluated per round.
 
     Args:
+        cell: the budget: ``rounds``, ``ddqn_decisions``, ``n_envs``, ``n_eval``, ``max_options``.
         gamma: per-step discount (the option dataset's).
-        observe: ``observe(states [B, 4], rng) -> float32 [B, obs_dim]`` (default: the true state).
+        observe: ``observe(states [B, d], rng) -> float32 [B, obs_dim]`` (default: the true state).
         latent_dim: when given, ``observe`` returns latents and the agent sees CAMP's abstract states
             ``(ẑ, ô, z)`` (:class:`TupleBatch`), as CAMP's own agent does on the ground.
+        task: the domain's :class:`GroundTask` (default: :func:`pinball_task`).
 
     Returns:
         ``(ground steps, ground success)`` per round.
     """
-    ground_kwargs = dict(n_envs=cell.n_envs, max_options=cell.max_options, reward_scale=cell.reward_scale,
-                         gamma=gamma, observe=observe, obs_dim=obs_dim)
+    task = task if task is not None else pinball_task(cell, gamma)
 
-    def batch(**kwargs):
-        env = PinballOptionBatch(cell.layout, goal, **{**ground_kwargs, **kwargs})
+    def batch(n_envs: int):
+        env = task.batch(goal, n_envs=n_envs, observe=observe, obs_dim=obs_dim)
         return env if latent_dim is None else TupleBatch(env, latent_dim)
 
-    ground, ground_eval = batch(), batch(n_envs=cell.n_eval)
+    ground, ground_eval = batch(cell.n_envs), batch(cell.n_eval)
     base = ddqn(DDQNConfig(gamma=gamma, epsilon_decay=max(1, cell.rounds * cell.ddqn_decisions // 2),
-                           train_every=1, learning_starts=128), ground.obs_dim, 4)
+                           train_every=1, learning_starts=128), ground.obs_dim, ground.n_options)
     state, buffer, decisions, steps_total = None, None, 0, 0.0
     curve = []
     for r in range(cell.rounds):

@@ -136,7 +136,7 @@ def _one_control(control: str, cell: CAMPControlsCell, model, params, data, goal
     if control == "ddqn_state":
         return {"curve": ground_ddqn_curve(base, goal, seed, gamma=gamma)}
     if control == "ddqn_latent":
-        return {"curve": ground_ddqn_curve(base, goal, seed, gamma=gamma, observe=_encoder(model, params, base),
+        return {"curve": ground_ddqn_curve(base, goal, seed, gamma=gamma, observe=_encoder(model, params, _frames(base)),
                                            obs_dim=base.latent_dim, latent_dim=base.latent_dim)}
     return {"curve": ground_ddqn_curve(base, goal, seed, gamma=gamma, observe=_pixels(base), obs_dim=32 * 32)}
 
