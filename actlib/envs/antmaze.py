@@ -407,7 +407,7 @@ class AntmazeOptionEnv(gym.Env):
 
 def maze_goals(n: int, radius: float, *, seed: int = 123, ant: Antmaze | None = None) -> np.ndarray:
     """``float [n, 3]`` goal disks ``(x, y, radius)`` at the centres of ``n`` distinct free cells of the
-    maze, drawn without replacement with ``seed`` (the medium maze has 24 free cells).
+    maze, drawn without replacement with ``seed`` (the medium maze has 26 free cells).
 
     Raises:
         ValueError: ``n`` exceeds the free cells, or ``radius`` is not in ``(0, maze unit / 2]``
