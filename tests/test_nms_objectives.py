@@ -82,3 +82,31 @@ def test_stored_taxi_cells_were_computed_on_the_data_collected_today(tuned):
     assert stored["config"]["config_hash"] == cell.config_hash
     np.testing.assert_allclose(baseline_r2(states, seed=pretrain.data_seed), stored["values"]["baseline_r2"],
                                atol=1e-6)
+
+
+def test_leakage_by_factor_finds_the_column_an_adapter_moves():
+    """Two seeds of 2 latent blocks x 2 factor blocks: the adapter raises factor "a"'s column only."""
+    import numpy as np
+
+    from actlib.experiments.nms_objectives import leakage_by_factor
+    from actlib.metrics import hungarian_align
+
+    def row(seed, raw, corrected):
+        aligned, _ = hungarian_align(np.asarray(corrected))
+        return {"seed": seed, "r2": raw, "corrected": {"r2": corrected, "r2_aligned": aligned.tolist()}}
+
+    values = {"factor_blocks": ["a", "b"], "methods": {
+        "acf": {"per_seed": [row(0, [[0.5, 0.2], [0.3, 0.2]], [[0.2, 0.0], [0.0, 0.0]]),
+                             row(1, [[0.5, 0.2], [0.3, 0.2]], [[0.0, 0.0], [0.0, 0.0]])]},
+        "nms_acf": {"per_seed": [row(0, [[0.7, 0.2], [0.5, 0.2]], [[0.4, 0.0], [0.2, 0.0]]),
+                                 row(1, [[0.6, 0.2], [0.4, 0.2]], [[0.3, 0.0], [0.1, 0.0]])]}}}
+    found = leakage_by_factor(values)
+    assert found["factors"] == ["a", "b"] and found["seeds"] == 2
+    assert found["raw_change"]["a"] == pytest.approx(0.15) and found["raw_change"]["b"] == pytest.approx(0.0)
+    assert found["corrected_share"]["acf"] == {"a": 0.5, "b": 0.0}  # seed 1's all-zero matrix counts as no share
+    assert found["corrected_share"]["nms_acf"] == {"a": 1.0, "b": 0.0}
+    assert found["o_max_column"]["acf"] == {"a": 0, "b": 0, None: 2}
+    assert found["o_max_column"]["nms_acf"] == {"a": 2, "b": 0, None: 0}
+    values["methods"]["nms_acf"]["per_seed"].pop()
+    with pytest.raises(ValueError, match="same"):
+        leakage_by_factor(values)

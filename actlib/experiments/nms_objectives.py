@@ -12,6 +12,8 @@ per way of combining the phases' players (:data:`actlib.methods.phase_nash.PHASE
 
 If the pooled objectives move ``o_max`` as the phase product does, what moves it is the adapter
 game itself, not the phase conditioning. Scores: the table's corrected block R² (§6.7.2).
+:func:`leakage_by_factor` reads, from any such stored result, which factor block's column the
+adapter changes and where the corrected scores' mass and worst entry sit.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from actlib.experiments.nms import (
 from actlib.experiments.protocol import Run
 from actlib.methods.phase_nash import PHASE_OBJECTIVES
 
-__all__ = ["CubeObjectivesCell", "make_objectives_cell", "run_objectives", "lowers_off_max", "SCORES"]
+__all__ = ["CubeObjectivesCell", "make_objectives_cell", "run_objectives", "lowers_off_max", "leakage_by_factor",
+           "SCORES"]
 
 #: The corrected block scores summarised per objective.
 SCORES: tuple[str, ...] = ("diag", "off_mean", "off_max", "object_contamination")
@@ -124,3 +127,41 @@ def lowers_off_max(values: dict[str, Any]) -> dict[str, dict[str, float]]:
                    "change": float(adapted.mean() / acf.mean() - 1.0), "lowered_on": int((adapted < acf).sum()),
                    "seeds": len(acf)}
             for name, adapted in off_max.items()}
+
+
+def leakage_by_factor(values: dict[str, Any], *, before: str = "acf", after: str = "nms_acf") -> dict[str, Any]:
+    """Which factor block's column of the block R² matrix an adapter moves, in a stored Table 6.2 cell
+    (:class:`actlib.experiments.nms.CubeCell`).
+
+    Rows of every matrix are latent blocks and columns factor blocks (``values["factor_blocks"]``);
+    ``o_max`` is the largest off-diagonal entry of the corrected matrix aligned by the Hungarian match.
+
+    Returns:
+        ``factors``: the factor block names; ``raw_change``: per factor, the mean over seeds and
+        latent blocks of ``R²_after − R²_before`` (raw block R²); ``corrected_share``: per method, per
+        factor, the mean over seeds of that column's share of the corrected matrix's total (0 where
+        the whole matrix is 0); ``o_max_column``: per method, per factor, on how many seeds the
+        ``o_max`` entry lies in that column, and under ``None`` the seeds whose ``o_max`` is 0 (no
+        entry is worst); ``seeds``.
+    """
+    methods = values["methods"]
+    factors = list(values["factor_blocks"])
+    rows = {m: methods[m]["per_seed"] for m in (before, after)}
+    if len(rows[before]) != len(rows[after]) or not rows[before]:
+        raise ValueError(f"{before!r} and {after!r} must hold the same, non-empty list of seeds")
+    change = np.mean([np.asarray(b["r2"]) - np.asarray(a["r2"]) for a, b in zip(rows[before], rows[after], strict=True)],
+                     axis=0).mean(0)
+    share, o_max_column = {}, {}
+    for m, per_seed in rows.items():
+        corrected = [np.asarray(r["corrected"]["r2"]) for r in per_seed]
+        share[m] = np.mean([c.sum(0) / c.sum() if c.sum() > 0 else np.zeros(len(factors)) for c in corrected], axis=0)
+        counts: dict[str | None, int] = {**dict.fromkeys(factors, 0), None: 0}
+        for r in per_seed:
+            aligned = np.asarray(r["corrected"]["r2_aligned"])
+            off = np.where(np.eye(*aligned.shape, dtype=bool), -np.inf, aligned)
+            worst = np.unravel_index(np.argmax(off), off.shape)
+            counts[factors[worst[1]] if off[worst] > 0 else None] += 1
+        o_max_column[m] = counts
+    return {"factors": factors, "raw_change": dict(zip(factors, change.tolist(), strict=True)),
+            "corrected_share": {m: dict(zip(factors, v.tolist(), strict=True)) for m, v in share.items()},
+            "o_max_column": o_max_column, "seeds": len(rows[before])}
