@@ -24,9 +24,9 @@ One :class:`CAMPCell` is one domain at one budget. :func:`run_cell`
 What differs from the thesis, on purpose and said in the chapter: the ground DDQN baseline
 observes the true state ``(x, y, ẋ, ẏ)`` instead of pixels (a *stronger* baseline;
 :mod:`actlib.experiments.camp_controls` also runs it on pixels and on CAMP's latents); budgets are
-far smaller (this runs on a 2-core CPU); DreamerV2/V3 are not run. On Antmaze only the
-representation is studied (:class:`AntmazeCell`: MI matrix, Fig. 5.2b, and the MDS projection,
-Fig. 5.1), in full mode; no planning.
+far smaller (this runs on a 2-core CPU); DreamerV2/V3 are not run. On Antmaze, in full mode,
+:class:`AntmazeCell` studies the representation (MI matrix, Fig. 5.2b, and the MDS projection,
+Fig. 5.1) and :mod:`actlib.experiments.camp_antmaze` plans (Fig. 5.3b), one cell per seed.
 """
 
 from __future__ import annotations
@@ -209,7 +209,8 @@ def _seeds(mode: Mode | None) -> tuple[int, ...]:
 class AntmazeCell(_CAMPRun):
     """Antmaze representation cell (Figs. 5.1 and 5.2b): CAMP on the 29-d state, MI matrix and MDS.
 
-    No planning is run on Antmaze here. The option dataset is
+    Planning is :mod:`actlib.experiments.camp_antmaze`'s (its cells train CAMP again on all of the
+    same data, with the rewards scaled for planning). The option dataset is
     :func:`actlib.envs.antmaze.collect_antmaze_options` (TD3 options, initiation by probing), split
     by episode into training and held-out executions.
 
