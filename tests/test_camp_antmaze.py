@@ -50,19 +50,27 @@ def _batch(ant, goal, **kwargs):
 
 def test_option_batch_resets_deterministically_and_pays_the_goal(ant):
     far = (100.0, 100.0, 0.5)
-    obs, mask = _batch(ant, far).reset(3)
+    batch = _batch(ant, far)
+    obs, mask = batch.reset(3)
     again, _ = _batch(ant, far).reset(3)
     assert obs.shape == (2, 29) and obs.dtype == np.float32 and mask.shape == (2, 8) and mask.all()
     np.testing.assert_array_equal(obs, again)
-    # a goal disk around the first episode's start: its first option enters it at once
-    batch = _batch(ant, (float(obs[0, 0]), float(obs[0, 1]), 0.5))
+    first = batch.step(np.array([0, 0]))
+    assert not first.terminated.any() and not first.truncated.any()
+    # a goal disk where the first episode's option ended: the same option (MuJoCo is deterministic) enters it
+    end = first.next_obs[0]
+    goal = (float(end[0]), float(end[1]), 0.5)
+    batch = _batch(ant, goal)
     np.testing.assert_array_equal(batch.reset(3)[0], obs)
     out = batch.step(np.array([0, 0]))
-    assert out.terminated[0] and not out.truncated[0] and out.duration[0] == 1
-    assert out.reward[0] == pytest.approx(1e-3 * (-1.0 + 1_000.0), rel=1e-6)
-    assert not np.array_equal(out.obs[0], out.next_obs[0])  # the finished episode restarted
-    np.testing.assert_array_equal(out.obs[1], out.next_obs[1])  # the other one goes on
-    assert am.in_goal(out.next_obs[:1], batch.goal)[0]
+    k, gamma = int(out.duration[0]), ant.config.gamma
+    assert out.terminated[0] and not out.truncated[0] and k <= first.duration[0]
+    expected = -sum(gamma ** i for i in range(k)) + gamma ** (k - 1) * 1_000.0
+    assert out.reward[0] == pytest.approx(1e-3 * expected, rel=1e-5)
+    assert am.in_goal(out.next_obs[:1], goal)[0] and not am.in_goal(out.obs[:1], goal)[0]  # restarted outside it
+    assert not np.array_equal(out.obs[0], out.next_obs[0])
+    if not out.terminated[1]:
+        np.testing.assert_array_equal(out.obs[1], out.next_obs[1])  # the other episode goes on
 
 
 def test_option_batch_truncates_at_its_option_limit(ant):
@@ -118,3 +126,11 @@ def test_a_tiny_planning_cell_runs_and_repeats_itself():
     assert camp_steps[0] > first["pretrain_steps"] > 0  # the pretraining offset, then the labelling rollouts
     assert np.all(np.diff(camp_steps) > 0) and np.all(np.diff(ddqn_steps) > 0) and ddqn_steps[0] > 0
     assert first["summary"]["camp_success"][0] == np.mean([c["camp"][-1][1] for c in first["curves"]])
+
+
+def test_option_batch_never_starts_an_episode_inside_its_goal(ant):
+    probe = _batch(ant, (100.0, 100.0, 0.5), n_envs=8)
+    starts, _ = probe.reset(5)
+    goal = (float(starts[3, 0]), float(starts[3, 1]), 1.0)  # a disk around one of those starts
+    obs, _ = _batch(ant, goal, n_envs=8).reset(5)
+    assert not am.in_goal(obs, goal).any()

@@ -444,7 +444,7 @@ class AntmazeOptionBatch:
     when the ant turned upside down (it cannot move any more, but its episode is not a success and
     must not stop the bootstrap as if the task were over). The mask allows every option: the true
     initiation set costs 8 probe runs per decision (:meth:`Antmaze.probe`). Episodes start at
-    exploring starts (:meth:`Antmaze.reset`).
+    exploring starts (:meth:`Antmaze.reset`) outside the goal disk.
 
     Args:
         goal: ``(x, y, radius)``.
@@ -465,8 +465,11 @@ class AntmazeOptionBatch:
         self._rng = np.random.default_rng(0)
 
     def _start(self) -> tuple[np.ndarray, np.ndarray]:
-        state = self.ant.reset(self._rng)
-        return state, self.ant.snapshot()
+        """An exploring start outside the goal disk (an episode must not begin at its goal)."""
+        while True:
+            state = self.ant.reset(self._rng)
+            if not in_goal(state[None], self.goal)[0]:
+                return state, self.ant.snapshot()
 
     def reset(self, seed: int):
         self._rng = np.random.default_rng(checks.seed("seed", seed))
