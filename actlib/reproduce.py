@@ -6,7 +6,8 @@ on the five toy DBN domains, ACF pretraining plus the six adapter variants of Ta
 one cell per domain, then the baselines GCL, Markov, DMS, VAE; and the Nash-ACF adapters of
 Table 4.3 on ACF pretrained as in Chapter 3; ``--domains taxi doorkey`` picks those alone), ``ch5`` (§5.4: CAMP on
 Pinball with the MI matrix and planning in imagination against DDQN in the ground MDP, and in full
-mode the Antmaze representation cell; ``--domains pinball antmaze``), ``ch6`` (§6.7: Tables
+mode the Antmaze representation cell and, method ``planning``, Antmaze's planning curves, one
+cell per seed; ``--domains pinball antmaze``), ``ch6`` (§6.7: Tables
 6.1-6.2, Taxi with the riding phase, cube-double, cube-triple) and ``all`` (every chapter in
 turn). Each chapter's cells are :class:`~actlib.experiments.protocol.Run` objects listed by the
 ``PLAN`` of its module (:data:`actlib.experiments.protocol.CHAPTER_MODULES`), and this module runs
