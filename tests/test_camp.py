@@ -181,7 +181,8 @@ def test_experiment_cells_and_curve_arrays():
     assert [c.name for c in ch5.runs("quick")] == ["ch5_pinball_camp"]
     full = ch5.runs("full")
     assert [c.name for c in full] == ["ch5_pinball_camp", "ch5_pinball_camp_controls",
-                                      "ch5_pinball_camp_controls_validation", "ch5_antmaze_camp"]
+                                      "ch5_pinball_camp_controls_validation", "ch5_antmaze_camp",
+                                      *(f"ch5_antmaze_planning_seed{s}" for s in range(5))]
     assert full[0].seeds == full[3].seeds == (0, 1, 2, 3, 4) and full[0].n_goals == 8  # the thesis's seeds and goals
     assert ch5.make_cell(mode="quick").config_hash != ch5.make_cell(mode="full").config_hash
     with pytest.raises(KeyError):

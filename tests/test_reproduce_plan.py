@@ -52,7 +52,7 @@ def _usage_error(argv, capsys) -> str:
     (["ch4", "--methods", "acf"], "unknown method.*'acf'.*ch4: nash, gcl, markov, dms, vae"),
     (["ch5", "--domains", "taxi"], "unknown domain.*'taxi'.*ch5: pinball, antmaze"),
     (["all", "--domains", "grid2d", "mars"], "unknown domain.*'mars' for all.*ch3: grid2d.*ch6: taxi"),
-    (["all", "--methods", "magic"], "unknown method.*'magic'.*ch5: camp, controls; ch6: nms"),
+    (["all", "--methods", "magic"], "unknown method.*'magic'.*ch5: camp, controls, planning; ch6: nms"),
 ])
 @pytest.mark.parametrize("dry_run", [True, False], ids=["dry_run", "run"])
 def test_unknown_names_are_usage_errors_listing_the_known_ones(ran, capsys, argv, message, dry_run):
