@@ -404,6 +404,45 @@ def test_plateau_cell_trains_the_pick_to_its_stored_curves_plateau(reference, mo
         make_cell(DOMAIN, METHOD, mode="quick", budget="plateau")  # an untuned cell has no curve
 
 
+def test_toy_domain_curves_follow_the_reference_generators_search(monkeypatch, tmp_path):
+    """On a toy DBN domain the curve retrains the pick of the reference generator's search (its last
+    checkpoint is that trial's validation score), is a Chapter 4 result, and its plateau cell (and the
+    Nash cell pretrained for it) are named for the budget and the generator."""
+    from actlib.experiments import learning_curves, nash
+    from actlib.results import save_result
+
+    domain, tiny = "dbn_diagonal", {"steps": 20, "n_train": 256, "n_eval": 128}
+    directory = tmp_path / "tuning"
+    tuning.run_study(METHOD, domain, 2, directory=directory, progress=False, generator="reference", **tiny)
+    monkeypatch.setattr(tuning, "TRIALS", 2)
+    assert learning_curves.curve_generator(domain) == nash.TABLE_4_1_GENERATOR == "reference"
+    assert learning_curves.curve_generator("taxi") == "current"
+    assert learning_curves.result_name(domain, METHOD) == f"ch4_curve_{domain}_{METHOD}"
+    study = optuna.load_study(study_name=tuning.study_name(METHOD, domain, generator="reference"),
+                              storage=tuning._storage(tuning.journal_path(METHOD, domain, directory=directory,
+                                                                          generator="reference")))
+    best = max((t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE), key=lambda t: t.value)
+    values = learning_curves.run_curve(domain, METHOD, steps=(10, tiny["steps"]), directory=directory)
+    assert values["validation"][-1]["value"] == pytest.approx(best.value, abs=1e-3)
+
+    monkeypatch.setenv("ACTLIB_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(learning_curves, "CURVE_STEPS", (10, 40))
+    one_seed = learning_curves.curve_cell(domain, METHOD, (10, 40), directory=directory)
+    save_result(learning_curves.result_name(domain, METHOD), {"steps": [10, 40], "validation": [{"diag": 0.1}, {"diag": 0.5}]},
+                config=learning_curves._config(one_seed, (10, 40)), seeds=(tuning.TUNING_SEED,),
+                wall_time_s=1.0, command="test")
+    cell = learning_curves.plateau_cell(domain, METHOD, (0, 1), directory=directory)
+    assert cell.name == f"ch4_{domain}_{METHOD}_tuned_plateau_reference" and cell.steps == 40
+    tuned = nash.make_nash_cell(domain, mode="quick", generator="reference", tuned="ch4_x")
+    assert tuned.name == f"ch4_{domain}_nash_tuned_reference"
+    longer = dataclasses.replace(tuned, pretrain=dataclasses.replace(tuned.pretrain, tuned="ch4_x", budget="plateau"))
+    assert longer.name == f"ch4_{domain}_nash_tuned_plateau_reference"
+    with pytest.raises(KeyError, match="domain"):
+        nash.plateau_table_cell("grid2d")
+    with pytest.raises(ValueError, match="method"):
+        nash.plateau_table_cell(domain, "ppo")
+
+
 def test_a_study_on_the_reference_generator_is_its_own_and_trains_on_its_data(tmp_path):
     # Chapter 4's Tables 4.1-4.2 use the reference generator of the toy domains: its search is a
     # study of its own (name, journal, record), its data are the reference generator's, and its

@@ -1,4 +1,4 @@
-"""Learning curves of Chapter 3's tuned cells (issue 18, item 3): how many steps a pick needs.
+"""Learning curves of the tuned factorization cells (issues 18 and 19, item 3): how many steps a pick needs.
 
 For a (domain, method) whose random search has finished (:func:`actlib.experiments.tuning.picked_cell`),
 the pick is trained with one seed (:data:`~actlib.experiments.tuning.TUNING_SEED`) on the search's
@@ -15,11 +15,18 @@ plateau lies past the search's budget, :func:`plateau_cell` is the tuned run at 
 budget (five seeds, the reported evaluation set, ``ch3_<domain>_<method>_tuned_plateau``): the
 budget each method's own curve justifies (issue 18, item 3).
 
-Results are ``data/results/ch3_curve_<domain>_<method>.json`` (:func:`result_name`), values
+The toy DBN domains of Chapter 4 get the same curves and plateau cells, of the picks of their
+searches on Table 4.1's generator (:data:`~actlib.experiments.nash.TABLE_4_1_GENERATOR`), named
+``ch4_<domain>_<method>_tuned_plateau_reference``; ACF's plateau is the pretraining budget of the
+plateau Nash cell (:func:`actlib.experiments.nash.plateau_table_cell`).
+
+Results are ``data/results/<ch>_curve_<domain>_<method>.json`` (:func:`result_name`; ``ch4`` on the
+toy domains), values
 ``{"steps": [...], "validation": [{diag, off_mean, off_max, ...}, ...], "final_loss": [...],
 "train_s": [...]}``. Command line::
 
     python -m actlib.experiments.learning_curves --domains taxi grid2d --methods acf markov
+    python -m actlib.experiments.learning_curves --domains dbn_diagonal --methods acf
     python -m actlib.experiments.learning_curves --list
 """
 
@@ -32,7 +39,14 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from actlib.experiments.factorization import METHODS, n_factors, training_execution
+from actlib.experiments.factorization import (
+    METHODS,
+    TOY_DBN_DOMAINS,
+    chapter_of,
+    n_factors,
+    training_execution,
+)
+from actlib.experiments.nash import TABLE_4_1_GENERATOR
 from actlib.experiments.tuning import (
     TUNING_SEED,
     SegmentTrainer,
@@ -41,25 +55,33 @@ from actlib.experiments.tuning import (
     study_spec,
 )
 
-__all__ = ["CURVE_STEPS", "PLATEAU_TOLERANCE", "CURVE_DOMAINS", "result_name", "curve_cell", "run_curve",
+__all__ = ["CURVE_STEPS", "PLATEAU_TOLERANCE", "CURVE_DOMAINS", "TOY_CURVE_DOMAINS", "curve_generator", "result_name", "curve_cell", "run_curve",
            "plateau", "plateau_step", "stored_curve", "plateau_cell", "main"]
 
 #: Checkpoints of a curve (training steps), doubling from an eighth of the search's budget to 4x it.
 CURVE_STEPS = (375, 750, 1_500, 3_000, 6_000, 12_000)
 #: A checkpoint within this much of the curve's best validation diag counts as the plateau.
 PLATEAU_TOLERANCE = 0.02
-#: Domains with searches (Chapter 3's pixel domains and Grid2D).
+#: Chapter 3's domains with searches (its pixel domains and Grid2D).
 CURVE_DOMAINS = ("grid2d", "taxi", "doorkey")
+#: Chapter 4's: the toy DBN domains, whose searches run on Table 4.1's generator.
+TOY_CURVE_DOMAINS = tuple(TOY_DBN_DOMAINS)
+
+
+def curve_generator(domain: str) -> str:
+    """The generator whose searches a curve follows: Table 4.1's on the toy domains, else ``"current"``."""
+    return TABLE_4_1_GENERATOR if domain in TOY_DBN_DOMAINS else "current"
 
 
 def result_name(domain: str, method: str) -> str:
-    return f"ch3_curve_{domain}_{method}"
+    """``ch3_curve_<domain>_<method>``, or ``ch4_curve_...`` on the toy DBN domains."""
+    return f"{chapter_of(domain)}_curve_{domain}_{method}"
 
 
 def curve_cell(domain: str, method: str, steps: Sequence[int] = CURVE_STEPS, *, directory=None):
     """The tuned cell of (``domain``, ``method``) with one seed, trained to ``max(steps)``; None
     while its search (journal in ``directory``, default ``data/tuning/``) has not finished."""
-    cell = picked_cell(method, domain, (TUNING_SEED,), directory=directory)
+    cell = picked_cell(method, domain, (TUNING_SEED,), directory=directory, generator=curve_generator(domain))
     return None if cell is None else dataclasses.replace(cell, steps=int(max(steps)))
 
 
@@ -82,7 +104,8 @@ def run_curve(domain: str, method: str, steps: Sequence[int] = CURVE_STEPS, *, d
         raise LookupError(f"the {method} search on {domain} has not finished: no tuned pick to train "
                           f"(python -m actlib.experiments.tuning --method {method} --domain {domain} --trials 16)")
     # the search's data: its training set and its validation set, at the search's sizes
-    data = StudyData(study_spec(method, domain, mode="quick", n_train=cell.n_train, n_eval=cell.n_eval))
+    data = StudyData(study_spec(method, domain, mode="quick", n_train=cell.n_train, n_eval=cell.n_eval,
+                                generator=curve_generator(domain)))
     model = METHODS[method](n_factors(domain), data.n_actions, data.train.obs.shape[1:],
                             input_mean=data.input_mean, **dict(cell.method_config))
     batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
@@ -147,7 +170,7 @@ def plateau_cell(domain: str, method: str, seeds: Sequence[int], *, directory=No
     justifies. Otherwise the cell is the tuned one with ``steps`` = the plateau and
     ``budget="plateau"`` (named ``<name>_tuned_plateau``).
     """
-    cell = picked_cell(method, domain, tuple(seeds), directory=directory)
+    cell = picked_cell(method, domain, tuple(seeds), directory=directory, generator=curve_generator(domain))
     if cell is None:
         return None
     one_seed = dataclasses.replace(cell, seeds=(TUNING_SEED,), steps=int(max(CURVE_STEPS)))
@@ -163,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m actlib.experiments.learning_curves",
                                      description=__doc__.split("\n")[0])
-    parser.add_argument("--domains", nargs="+", choices=CURVE_DOMAINS, default=list(CURVE_DOMAINS))
+    parser.add_argument("--domains", nargs="+", choices=(*CURVE_DOMAINS, *TOY_CURVE_DOMAINS), default=list(CURVE_DOMAINS))
     parser.add_argument("--methods", nargs="+", choices=sorted(METHODS), default=sorted(METHODS))
     parser.add_argument("--list", action="store_true", help="say which curves are stored, missing or not yet possible")
     args = parser.parse_args(argv)

@@ -39,7 +39,8 @@ from actlib.experiments.factorization import (
 from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["VARIANTS", "ADAPTER_FIELDS", "NashCell", "train_adapter", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
-           "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "TUNED_VARIANTS", "table_cell", "tuned_table_cell", "runs", "PLAN"]
+           "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "TUNED_VARIANTS", "table_cell", "tuned_table_cell",
+           "plateau_table_cell", "runs", "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -135,8 +136,9 @@ class NashCell(Run):
 
     @property
     def name(self) -> str:
-        """Result name: ``ch4_<domain>_nash[_tuned]`` (``_<generator>`` added off the current generator)."""
-        suffix = ("_tuned" if self.tuned else "") + ("" if self.generator == "current" else f"_{self.generator}") + "".join(
+        """Result name: ``ch4_<domain>_nash[_tuned[_<budget>]]`` (``_<generator>`` added off the current
+        generator; ``_<budget>`` when the pretraining's steps come from ACF's learning curve)."""
+        suffix = ("_tuned" if self.tuned else "") + (f"_{self.pretrain.budget}" if self.pretrain.budget else "") + ("" if self.generator == "current" else f"_{self.generator}") + "".join(
             f"_{key}{value:g}" for key, value in self.domain_overrides)
         return f"ch4_{self.domain}_nash{suffix}"
 
@@ -374,13 +376,32 @@ def tuned_table_cell(domain: str, method: str = "nash") -> Run | None:
     return picked_cell(method, domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
 
 
+def plateau_table_cell(domain: str, method: str = "nash") -> Run | None:
+    """The tuned cell of ``method`` on a toy domain trained for the plateau of its pick's validation
+    learning curve (:func:`actlib.experiments.learning_curves.plateau_cell`), or None while the curve
+    is not stored or plateaus within the search's 3,000 steps. For ``"nash"``: the tuned Nash cell
+    (:func:`tuned_table_cell`) whose ACF pretraining runs for ACF's plateau, each adapter variant with
+    the pick of its search (made on the 3,000-step pretraining), named ``ch4_<domain>_nash_tuned_plateau_reference``."""
+    from actlib.experiments.learning_curves import plateau_cell
+
+    if domain not in TOY_DBN_DOMAINS:
+        raise KeyError(f"domain: plateau cells exist on the toy DBN domains {list(TOY_DBN_DOMAINS)}; got {domain!r}")
+    if method != "nash":
+        if method not in BASELINES:
+            raise ValueError(f"method: one of 'nash', {', '.join(map(repr, BASELINES))}; got {method!r}")
+        return plateau_cell(domain, method, TUNED_SEEDS)
+    tuned, longer = tuned_table_cell(domain), plateau_cell(domain, "acf", TUNED_SEEDS)
+    return None if tuned is None or longer is None else dataclasses.replace(tuned, pretrain=longer)
+
+
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
     """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
     six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
     the A+T adapter only. In full mode also, on the toy domains, every searched method's defaults
     scored as a trial of its search (:class:`actlib.experiments.tuning.DefaultsTrial`), the
     tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`),
-    and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
+    the same trained for their learning curves' plateaus where those lie past the searches' budget
+    (:func:`plateau_table_cell`), and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -397,6 +418,9 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         tuned = (tuned_table_cell(domain, method) for domain in chosen for method in wanted
                  if domain in TOY_DBN_DOMAINS or method == "nash")
         out += [cell for cell in tuned if cell is not None]
+        longer = (plateau_table_cell(domain, method) for domain in chosen if domain in TOY_DBN_DOMAINS
+                  for method in wanted)
+        out += [cell for cell in longer if cell is not None]
         if "nash" in wanted:  # where the factors tuned ACF loses go
             from actlib.experiments.lost_factors import lost_factors_cell
 
