@@ -126,3 +126,31 @@ def test_failure_modes_classify_every_stored_acf_seed_once(tuned):
     assert sum(r["count"] for r in rows) == seeds and f"of the {seeds} " in sentence
     for row in rows:
         assert row["seeds improved"] <= row["count"]
+
+
+def test_curve_budget_scores_take_each_method_at_its_curves_plateau(monkeypatch):
+    """A curve that plateaus past the searches' budget takes the plateau cell's seeds (for every adapter
+    variant, ACF's curve decides); one that plateaus within it keeps the tuned cell; no curve, no row."""
+    steps = [1_500, nash_report.TUNED_STEPS, 4 * nash_report.TUNED_STEPS]
+    rising = {"steps": steps, "validation": [{"diag": d} for d in (0.5, 0.6, 0.8)]}
+    flat = {"steps": steps, "validation": [{"diag": d} for d in (0.6, 0.6, 0.6)]}
+    curves = {"acf": rising, "gcl": flat}
+    monkeypatch.setattr(nash_report, "_curve", lambda d, m: curves.get("acf" if m in nash.VARIANTS else m))
+
+    def rows(values):
+        return [{"seed": i, "diag": v, "off_mean": 0.0, "off_max": 0.0} for i, v in enumerate(values)]
+
+    tuned = {m: rows([0.5, 0.6]) for m in nash_report.METHODS}
+    longer = {"acf": rows([0.7, 0.9]), "nash_at": rows([0.8, 0.9]), "gcl": rows([0.1, 0.1])}
+    monkeypatch.setattr(nash_report, "seed_scores", lambda d, tuned_=True, **kw: tuned)
+    monkeypatch.setattr(nash_report, "_plateau_scores", lambda d: longer)
+    scores = nash_report.curve_budget_scores("dbn_diagonal")
+    assert scores["acf"] == longer["acf"] and scores["nash_at"] == longer["nash_at"]
+    assert scores["gcl"] == tuned["gcl"]  # its curve is flat: 3,000 steps suffice
+    assert "ws_at" not in scores  # its plateau cell is not stored
+    assert "markov" not in scores  # no curve
+    table, sentence = nash_report.curve_rows(domains=("dbn_diagonal",), methods=("acf", "gcl", "markov"))
+    assert [(r["method"], r["plateau (steps)"]) for r in table] == [("acf", 12_000), ("gcl", 1_500)]
+    assert table[1]["test d̄ at the plateau"] == "(the same cell)"
+    assert sentence.startswith("1 of 2 curves are still rising")
+    assert "changes by +0.250 on average over 1 (domain, method) pairs (seed by seed; higher in 1)" in sentence

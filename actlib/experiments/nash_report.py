@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from actlib.experiments import nash_tuning, tuning
-from actlib.experiments.factorization import TOY_DBN_DOMAINS
+from actlib.experiments.factorization import TOY_DBN_DOMAINS, make_cell
 from actlib.experiments.ladder_report import compare
 from actlib.experiments.nash import (
     BASELINES,
@@ -36,8 +36,10 @@ from actlib.results import lookup
 
 __all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
            "budget_matched", "budget_effect", "defaults_against_picks", "picked_defaults", "HELD_R2", "factor_status",
-           "failure_modes"]
+           "failure_modes", "TUNED_STEPS", "curve_budget_scores", "curve_rows"]
 
+#: The searches' budget (training steps of every trial and of the tuned cells).
+TUNED_STEPS = make_cell(next(iter(TOY_DBN_DOMAINS)), "acf", mode=TUNED_MODE).steps
 #: The rows of Tables 4.1-4.2: ACF, the adapter variants and the baselines.
 METHODS = ("acf", *VARIANTS, *BASELINES)
 _KEYS = ("diag", "off_mean", "off_max")
@@ -194,14 +196,16 @@ def _count(results: dict[str, str], word: str) -> int:
     return sum(v == word for v in results.values())
 
 
-def verdicts(*, tuned: bool = True) -> dict[str, str]:
+def verdicts(*, tuned: bool = True, scores: dict[str, dict[str, list[dict[str, float]]]] | None = None,
+             kind: str | None = None) -> dict[str, str]:
     """Glue-ready sentences on the tuned (or untuned) runs: ``"iqm"`` (ACF and Nash-ACF A+T
     against the thesis's Table 4.1), ``"at_vs_acf"`` (A+T against its own pretraining, per domain),
     ``"nash_vs_ws"`` (Nash product against weighted sum, A+T), ``"a_vs_t"`` (action only against
     temporal only), ``"ranking"`` (every method with five domains, by IQM). Each says what is
-    missing when its runs are not stored."""
-    scores = {d: seed_scores(d, tuned=tuned) for d in TOY_DBN_DOMAINS}
-    kind = "tuned" if tuned else "untuned"
+    missing when its runs are not stored. ``scores`` and ``kind`` (the word naming the runs):
+    other runs' scores per domain, e.g. :func:`curve_budget_scores`."""
+    scores = scores or {d: seed_scores(d, tuned=tuned) for d in TOY_DBN_DOMAINS}
+    kind = kind or ("tuned" if tuned else "untuned")
     out: dict[str, str] = {}
     parts = []
     for method, label in (("acf", "ACF"), ("nash_at", "Nash-ACF A+T")):
@@ -325,7 +329,93 @@ def budget_effect(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list
                   f"other in {verdicts['beats']}, below in {verdicts['loses']}, overlapping in {verdicts['ties']})")
 
 
-#: A factor is *held* when one latent explains at least this R² of it, and *split* when no latent
+def _curve(domain: str, method: str) -> dict[str, Any] | None:
+    """The stored learning curve of ``method``'s pick (ACF's for an adapter variant), or None."""
+    from actlib.experiments import learning_curves
+
+    return learning_curves.stored_curve(domain, "acf" if method in VARIANTS else method)
+
+
+def _plateau_scores(domain: str) -> dict[str, list[dict[str, float]]]:
+    """The stored scores of ``domain``'s plateau cells (:func:`actlib.experiments.nash.plateau_table_cell`):
+    the Nash cell's (ACF and its adapter variants) and each baseline's."""
+    from actlib.experiments.nash import plateau_table_cell
+
+    nash = plateau_table_cell(domain)
+    found = _from_nash(None if nash is None else lookup(nash, "full").values)
+    for method in BASELINES:
+        cell = plateau_table_cell(domain, method)
+        rows = None if cell is None else _from_baseline(lookup(cell, "full").values)
+        if rows is not None:
+            found[method] = rows
+    return found
+
+
+def curve_budget_scores(domain: str) -> dict[str, list[dict[str, float]]]:
+    """Like :func:`seed_scores` (tuned), each method at the budget its pick's learning curve justifies:
+    the plateau cell (:func:`_plateau_scores`) where the curve plateaus past the searches' budget,
+    the tuned cell itself where it plateaus within it. An adapter variant follows ACF's curve (its
+    pretraining's budget; the adapter's budget is its search's). A method whose curve or plateau
+    cell is not stored is left out."""
+    from actlib.experiments.learning_curves import plateau_step
+
+    tuned, longer, found = seed_scores(domain), _plateau_scores(domain), {}
+    for method in METHODS:
+        curve = _curve(domain, method)
+        if curve is None:
+            continue
+        rows = tuned.get(method) if plateau_step(curve) <= TUNED_STEPS else longer.get(method)
+        if rows is not None:
+            found[method] = rows
+    return found
+
+
+def curve_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS),
+               methods: Sequence[str] = ("acf", *BASELINES)) -> tuple[list[dict[str, Any]], str]:
+    """Per (domain, method) with a stored curve: the pick's validation d̄ at the searches' budget and
+    at its best checkpoint, the plateau step, and the test d̄ of five seeds at the searches' budget
+    and at the plateau (:func:`curve_budget_scores`). A sentence counts the curves still rising past
+    the searches' budget and what the longer runs did to the test d̄ (paired by seed)."""
+    from actlib.experiments.learning_curves import plateau_step
+
+    rows, changes = [], []
+    for domain in domains:
+        tuned, longer = seed_scores(domain), curve_budget_scores(domain)
+        for method in methods:
+            curve = _curve(domain, method)
+            if curve is None:
+                continue
+            diags = [v["diag"] for v in curve["validation"]]
+            step = plateau_step(curve)
+            row = {"domain": domain.removeprefix("dbn_"), "method": method, "plateau (steps)": step,
+                   f"validation d̄ at {TUNED_STEPS:,}": diags[curve["steps"].index(TUNED_STEPS)]
+                   if TUNED_STEPS in curve["steps"] else None,
+                   "best validation d̄": max(diags), f"test d̄ at {TUNED_STEPS:,}": _fmt(tuned.get(method)),
+                   "test d̄ at the plateau": (_fmt(longer.get(method)) or "not stored yet") if step > TUNED_STEPS
+                   else "(the same cell)",
+                   "source": "ours: curve (seed 0, validation) and tuned cells (5 seeds, test)"}
+            rows.append(row)
+            if step > TUNED_STEPS and method in tuned and method in longer:
+                before = {r["seed"]: r["diag"] for r in tuned[method]}
+                paired = [r["diag"] - before[r["seed"]] for r in longer[method] if r["seed"] in before]
+                if paired:
+                    changes.append(float(np.mean(paired)))
+    if not rows:
+        return rows, "no learning curve of a toy domain is stored yet"
+    rising = sum(r["plateau (steps)"] > TUNED_STEPS for r in rows)
+    sentence = (f"{rising} of {len(rows)} curves are still rising past the searches' {TUNED_STEPS:,} steps "
+                f"(their plateau lies later)")
+    waiting = sum(r["plateau (steps)"] > TUNED_STEPS for r in rows) - len(changes)
+    if changes:
+        sentence += (f"; trained to the plateau, the test d̄ changes by {np.mean(changes):+.3f} on average over "
+                     f"{len(changes)} (domain, method) pairs (seed by seed; higher in "
+                     f"{sum(c > 0 for c in changes)})")
+    if waiting:
+        sentence += f"; {waiting} plateau cell(s) not stored yet"
+    return rows, sentence
+
+
+#: A factor is *held* when one latent explains at least this R² of it#: A factor is *held* when one latent explains at least this R² of it, and *split* when no latent
 #: does but the latents together do (their R² sum): a mixing an adapter can undo. Otherwise *lost*.
 HELD_R2 = 0.8
 
