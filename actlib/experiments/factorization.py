@@ -105,6 +105,10 @@ class FactorizationCell(Run):
             ``"plateau"``, the plateau of the pick's validation learning curve
             (:func:`actlib.experiments.learning_curves.plateau_cell`); such a cell is named
             ``<name>_tuned_plateau``. ``""``: the search's (or the mode's) budget.
+        selection: how a tuned cell's settings were picked when not by the search's one-seed
+            validation score: ``"reranked"``, by the mean over three training seeds of the search's
+            best trials and the defaults (:mod:`actlib.experiments.rerank`); such a cell is named
+            ``<name>_tuned[_<budget>]_reranked``. ``""``: the search's own pick.
         generator: which generator of the toy DBN domains makes the data
             (:data:`actlib.envs.toy_dbn.GENERATORS`, through :func:`actlib.envs.collect.collect_domain`;
             toy domains only). The default ``"current"`` keeps the config (and hash) as before the
@@ -125,6 +129,7 @@ class FactorizationCell(Run):
     checkpoint: bool = False
     tuned: str = ""
     budget: str = ""
+    selection: str = ""
     generator: str = "current"
 
     def __post_init__(self):
@@ -142,6 +147,9 @@ class FactorizationCell(Run):
         if self.budget not in ("", "plateau") or (self.budget and not self.tuned):
             raise ValueError(f"budget must be '' or 'plateau' (of a tuned cell); got {self.budget!r}"
                              + ("" if self.tuned else " on an untuned cell"))
+        if self.selection not in ("", "reranked") or (self.selection and not self.tuned):
+            raise ValueError(f"selection must be '' or 'reranked' (of a tuned cell); got {self.selection!r}"
+                             + ("" if self.tuned else " on an untuned cell"))
         from actlib.envs.toy_dbn import check_generator
 
         if check_generator(self.generator) != "current" and self.domain not in TOY_DBN_DOMAINS:
@@ -150,10 +158,11 @@ class FactorizationCell(Run):
 
     @property
     def name(self) -> str:
-        """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned[_<budget>]]``
+        """Result name: ``ch3_<domain>_<method>[_<ablation>][_checkpoint][_tuned[_<budget>][_<selection>]]``
         (``ch4_`` for the toy DBN domains, ``_<generator>`` off the current generator)."""
         suffix = (f"_{self.ablation}" if self.ablation else "") + ("_checkpoint" if self.checkpoint else "") + (
             "_tuned" if self.tuned else "") + (f"_{self.budget}" if self.budget else "") + (
+            f"_{self.selection}" if self.selection else "") + (
             "" if self.generator == "current" else f"_{self.generator}")
         return f"{chapter_of(self.domain)}_{self.domain}_{self.method}{suffix}"
 
@@ -163,7 +172,7 @@ class FactorizationCell(Run):
         config["method_config"] = dict(self.method_config)
         # Cells without an ablation, a checkpoint, tuning or another generator keep the hashes they
         # had before those existed.
-        for key in ("ablation", "checkpoint", "tuned", "budget"):
+        for key in ("ablation", "checkpoint", "tuned", "budget", "selection"):
             if not config[key]:
                 del config[key]
         if config["generator"] == "current":

@@ -40,7 +40,7 @@ from actlib.experiments.protocol import ChapterPlan, Run
 
 __all__ = ["VARIANTS", "ADAPTER_FIELDS", "NashCell", "train_adapter", "make_nash_cell", "run_nash_cell", "TABLE_4_3_DOMAINS", "BASELINES",
            "TABLE_4_1_GENERATOR", "TUNED_SEEDS", "TUNED_MODE", "TUNED_VARIANTS", "table_cell", "tuned_table_cell",
-           "plateau_table_cell", "runs", "PLAN"]
+           "plateau_table_cell", "reranked_table_cell", "runs", "PLAN"]
 
 #: Adapter variants of Tables 4.1-4.2: name -> (objective, players).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -136,9 +136,11 @@ class NashCell(Run):
 
     @property
     def name(self) -> str:
-        """Result name: ``ch4_<domain>_nash[_tuned[_<budget>]]`` (``_<generator>`` added off the current
-        generator; ``_<budget>`` when the pretraining's steps come from ACF's learning curve)."""
-        suffix = ("_tuned" if self.tuned else "") + (f"_{self.pretrain.budget}" if self.pretrain.budget else "") + ("" if self.generator == "current" else f"_{self.generator}") + "".join(
+        """Result name: ``ch4_<domain>_nash[_tuned[_<budget>][_<selection>]]`` (``_<generator>`` added off the
+        current generator; ``_<budget>`` when the pretraining's steps come from ACF's learning curve,
+        ``_<selection>`` when its settings are ACF's re-ranked pick)."""
+        suffix = ("_tuned" if self.tuned else "") + (f"_{self.pretrain.budget}" if self.pretrain.budget else "") + (
+            f"_{self.pretrain.selection}" if self.pretrain.selection else "") + ("" if self.generator == "current" else f"_{self.generator}") + "".join(
             f"_{key}{value:g}" for key, value in self.domain_overrides)
         return f"ch4_{self.domain}_nash{suffix}"
 
@@ -394,6 +396,20 @@ def plateau_table_cell(domain: str, method: str = "nash") -> Run | None:
     return None if tuned is None or longer is None else dataclasses.replace(tuned, pretrain=longer)
 
 
+def reranked_table_cell(domain: str) -> Run | None:
+    """The tuned Nash cell of a toy domain (:func:`tuned_table_cell`) whose ACF pretraining is ACF's
+    re-ranked pick (:func:`actlib.experiments.rerank.reranked_cell`: the search's best candidates
+    scored on three training seeds), each adapter variant with the pick of its search; named
+    ``ch4_<domain>_nash_tuned_reranked_reference``. None until ACF's re-ranking is stored."""
+    from actlib.experiments.rerank import reranked_cell
+
+    if domain not in TOY_DBN_DOMAINS:
+        raise KeyError(f"domain: re-ranked cells exist on the toy DBN domains {list(TOY_DBN_DOMAINS)}; got {domain!r}")
+    tuned = tuned_table_cell(domain)
+    pretrain = reranked_cell("acf", domain, TUNED_SEEDS, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+    return None if tuned is None or pretrain is None else dataclasses.replace(tuned, pretrain=pretrain)
+
+
 def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str] | None = None) -> list[Run]:
     """Chapter 4's runs (:func:`table_cell`): on each toy DBN domain, the Nash cell (ACF plus the
     six adapter variants of Tables 4.1-4.2) then the baselines; on Taxi and DoorKey (Table 4.3),
@@ -401,7 +417,8 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     scored as a trial of its search (:class:`actlib.experiments.tuning.DefaultsTrial`), the
     tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`),
     the same trained for their learning curves' plateaus where those lie past the searches' budget
-    (:func:`plateau_table_cell`), and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
+    (:func:`plateau_table_cell`), ACF's searches re-ranked on three training seeds and the Nash cells
+    pretrained on those picks (:func:`reranked_table_cell`), and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -421,6 +438,13 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
         longer = (plateau_table_cell(domain, method) for domain in chosen if domain in TOY_DBN_DOMAINS
                   for method in wanted)
         out += [cell for cell in longer if cell is not None]
+        if "nash" in wanted:  # ACF's picks re-ranked on three seeds, and the Nash cells pretrained on them
+            from actlib.experiments.rerank import rerank_run
+
+            toy = [domain for domain in chosen if domain in TOY_DBN_DOMAINS]
+            reranks = (rerank_run("acf", domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR) for domain in toy)
+            out += [run for run in reranks if run is not None]
+            out += [cell for cell in map(reranked_table_cell, toy) if cell is not None]
         if "nash" in wanted:  # where the factors tuned ACF loses go
             from actlib.experiments.lost_factors import lost_factors_cell
 

@@ -484,15 +484,16 @@ def _trial_cell(spec: StudySpec, overrides: Mapping[str, Any]) -> FactorizationC
                      n_train=spec.n_train, n_eval=spec.n_eval, generator=spec.generator, **overrides)
 
 
-def cell_trainer(cell: FactorizationCell, data: StudyData) -> SegmentTrainer:
+def cell_trainer(cell: FactorizationCell, data: StudyData, *, seed: int = TUNING_SEED) -> SegmentTrainer:
     """A :class:`SegmentTrainer` of ``cell``'s method and configuration on ``data``'s training set,
-    with seed :data:`TUNING_SEED` (what a trial trains, and what the adapter searches pretrain)."""
+    with training seed ``seed`` (by default :data:`TUNING_SEED`: what a trial trains, and what the
+    adapter searches pretrain)."""
     from actlib.experiments.factorization import training_execution
 
     method = METHODS[cell.method](n_factors(cell.domain), data.n_actions, data.train.obs.shape[1:],
                                   input_mean=data.input_mean, **dict(cell.method_config))
     batch = {"obs": data.train.obs, "action": data.train.action, "next_obs": data.train.next_obs}
-    return SegmentTrainer(method, batch, seed=TUNING_SEED, batch_size=cell.batch_size,
+    return SegmentTrainer(method, batch, seed=seed, batch_size=cell.batch_size,
                           learning_rate=cell.learning_rate,
                           execution=training_execution(method, data.train.obs.shape[1:]))
 
@@ -765,17 +766,23 @@ def finished_trials(method: str, domain: str, *, mode: str = "quick", directory:
     return _finished(_study(method, domain, mode, directory, generator))
 
 
-def _search_best(study):
-    """The complete trial with the best validation score among the study's first :data:`TRIALS`
-    finished ones, or None while fewer have finished or none of them completed."""
+def _search_trials(study) -> list | None:
+    """The complete trials with a finite validation score among the study's first :data:`TRIALS`
+    finished ones, or None while fewer have finished."""
     from optuna.trial import TrialState
 
     done = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
     if len(done) < TRIALS:
         return None
     first = sorted(done, key=lambda t: t.number)[:TRIALS]
-    complete = [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
-    return max(complete, key=lambda t: t.value, default=None)
+    return [t for t in first if t.state == TrialState.COMPLETE and t.value is not None and math.isfinite(t.value)]
+
+
+def _search_best(study):
+    """The complete trial with the best validation score among the study's first :data:`TRIALS`
+    finished ones, or None while fewer have finished or none of them completed."""
+    complete = _search_trials(study)
+    return None if complete is None else max(complete, key=lambda t: t.value, default=None)
 
 
 def _defaults_win(defaults: float | None, best: float) -> bool:
