@@ -154,3 +154,27 @@ def test_curve_budget_scores_take_each_method_at_its_curves_plateau(monkeypatch)
     assert table[1]["test d̄ at the plateau"] == "(the same cell)"
     assert sentence.startswith("1 of 2 curves are still rising")
     assert "changes by +0.250 on average over 1 (domain, method) pairs (seed by seed; higher in 1)" in sentence
+
+
+def test_rerank_rows_compare_the_one_seed_and_three_seed_picks(monkeypatch):
+    from actlib.experiments import rerank
+
+    def rows(values):
+        return [{"seed": i, "diag": v, "off_mean": 0.0, "off_max": 0.0} for i, v in enumerate(values)]
+
+    picks = {d: ("trial 3" if i == 0 else "defaults") for i, d in enumerate(TOY_DBN_DOMAINS)}
+    monkeypatch.setattr(rerank, "candidates", lambda m, d, **kw: [{"label": "defaults", "overrides": {}, "seed0": 0.9},
+                                                                  {"label": "trial 3", "overrides": {}, "seed0": 0.8}])
+    monkeypatch.setattr(rerank, "reranked_pick", lambda m, d, **kw: {
+        "pick": picks[d], "candidates": [{"label": "defaults", "mean": 0.6}, {"label": "trial 3", "mean": 0.7}]})
+    tuned = {"acf": rows([0.5, 0.5]), "nash_at": rows([0.6, 0.6])}
+    monkeypatch.setattr(nash_report, "seed_scores", lambda d, **kw: tuned)
+    better = {"acf": rows([0.7, 0.7]), "nash_at": rows([0.8, 0.8])}
+    monkeypatch.setattr(nash_report, "reranked_scores", lambda d: better if picks[d] != "defaults" else tuned)
+    table, sentence = nash_report.rerank_rows()
+    assert [r["3-seed pick"] for r in table] == list(picks.values())
+    assert table[0]["its 3-seed validation d̄"] == 0.6 and table[0]["3-seed pick's validation d̄"] == 0.7
+    assert sentence.startswith(f"re-ranking on three seeds changes ACF's pick on 1 of {len(TOY_DBN_DOMAINS)} domains")
+    assert "ACF's IQM of the test d̄ goes from 0.500 to 0.500" in sentence  # one domain of five moves: the IQM keeps 0.5
+    monkeypatch.setattr(nash_report, "reranked_scores", lambda d: None)
+    assert "not stored yet" in nash_report.rerank_rows()[1]

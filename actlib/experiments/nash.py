@@ -400,7 +400,8 @@ def reranked_table_cell(domain: str) -> Run | None:
     """The tuned Nash cell of a toy domain (:func:`tuned_table_cell`) whose ACF pretraining is ACF's
     re-ranked pick (:func:`actlib.experiments.rerank.reranked_cell`: the search's best candidates
     scored on three training seeds), each adapter variant with the pick of its search; named
-    ``ch4_<domain>_nash_tuned_reranked_reference``. None until ACF's re-ranking is stored."""
+    ``ch4_<domain>_nash_tuned_reranked_reference``. None until ACF's re-ranking is stored, and None
+    when it keeps the one-seed pick (the tuned Nash cell is then that cell)."""
     from actlib.experiments.rerank import reranked_cell
 
     if domain not in TOY_DBN_DOMAINS:

@@ -36,7 +36,7 @@ from actlib.results import lookup
 
 __all__ = ["METHODS", "MATCHED_METHODS", "seed_scores", "search_rows", "aggregate", "verdicts", "adapter_effect",
            "budget_matched", "budget_effect", "defaults_against_picks", "picked_defaults", "HELD_R2", "factor_status",
-           "failure_modes", "TUNED_STEPS", "curve_budget_scores", "curve_rows"]
+           "failure_modes", "TUNED_STEPS", "curve_budget_scores", "curve_rows", "reranked_scores", "rerank_rows"]
 
 #: The searches' budget (training steps of every trial and of the tuned cells).
 TUNED_STEPS = make_cell(next(iter(TOY_DBN_DOMAINS)), "acf", mode=TUNED_MODE).steps
@@ -412,6 +412,64 @@ def curve_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS),
                      f"{sum(c > 0 for c in changes)})")
     if waiting:
         sentence += f"; {waiting} plateau cell(s) not stored yet"
+    return rows, sentence
+
+
+def reranked_scores(domain: str) -> dict[str, list[dict[str, float]]] | None:
+    """Like :func:`seed_scores` (tuned) for ACF and its adapter variants, with ACF's pick re-ranked on
+    three training seeds (:mod:`actlib.experiments.rerank`): the re-ranked Nash cell where the pick
+    changed, the tuned Nash cell where it did not; None while either is missing."""
+    from actlib.experiments import rerank
+    from actlib.experiments.nash import reranked_table_cell
+
+    changed = rerank.pick_changed("acf", domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+    if changed is None:
+        return None
+    if not changed:
+        tuned = {m: rows for m, rows in seed_scores(domain).items() if m in ("acf", *VARIANTS)}
+        return tuned or None
+    cell = reranked_table_cell(domain)
+    found = _from_nash(None if cell is None else lookup(cell, "full").values)
+    return found or None
+
+
+def rerank_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list[dict[str, Any]], str]:
+    """Per toy domain: ACF's one-seed pick and its three-seed pick (with their validation means over
+    the three seeds), and the five-seed test d̄ of ACF and Nash-ACF A+T under each. A sentence counts
+    the changed picks and, where all five domains are stored, compares the IQMs."""
+    from actlib.experiments import rerank
+
+    rows, changed, stored = [], 0, {}
+    for domain in domains:
+        values = rerank.reranked_pick("acf", domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)
+        if values is None:
+            continue
+        means = {c["label"]: c["mean"] for c in values["candidates"]}
+        first = rerank.candidates("acf", domain, mode=TUNED_MODE, generator=TABLE_4_1_GENERATOR)[0]["label"]
+        tuned, reranked = seed_scores(domain), reranked_scores(domain)
+        changed += values["pick"] != first
+        if reranked is not None:
+            stored[domain] = reranked
+        rows.append({"domain": domain.removeprefix("dbn_"), "one-seed pick": first,
+                     "its 3-seed validation d̄": means[first], "3-seed pick": values["pick"],
+                     "3-seed pick's validation d̄": means[values["pick"]],
+                     "ACF test d̄, one-seed pick": _fmt(tuned.get("acf")),
+                     "ACF test d̄, 3-seed pick": _fmt((reranked or {}).get("acf")) or "not stored yet",
+                     "A+T test d̄, one-seed pick": _fmt(tuned.get("nash_at")),
+                     "A+T test d̄, 3-seed pick": _fmt((reranked or {}).get("nash_at")) or "not stored yet",
+                     "source": "ours: ch4_<domain>_acf_reference_quick_rerank and the Nash cells"})
+    if not rows:
+        return rows, "no re-ranking of ACF's searches is stored yet"
+    sentence = f"re-ranking on three seeds changes ACF's pick on {changed} of {len(rows)} domains"
+    if len(stored) == len(TOY_DBN_DOMAINS):
+        tuned_all = {d: seed_scores(d) for d in TOY_DBN_DOMAINS}
+        for method, label in (("acf", "ACF"), ("nash_at", "Nash-ACF A+T")):
+            before, after = aggregate(method, scores=tuned_all), aggregate(method, scores=stored)
+            if before and after:
+                sentence += (f"; {label}'s IQM of the test d̄ goes from {before['diag'][0]:.3f} to {after['diag'][0]:.3f} "
+                             f"(thesis {TABLE_4_1[method]['diag'][0]:.3f})")
+    else:
+        sentence += f"; the Nash cells of {len(TOY_DBN_DOMAINS) - len(stored)} domain(s) are not stored yet"
     return rows, sentence
 
 

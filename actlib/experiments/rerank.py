@@ -45,7 +45,8 @@ from actlib.experiments.tuning import (
     study_spec,
 )
 
-__all__ = ["TOP", "RERANK_SEEDS", "candidates", "RerankRun", "rerank_run", "reranked_pick", "reranked_cell"]
+__all__ = ["TOP", "RERANK_SEEDS", "candidates", "RerankRun", "rerank_run", "reranked_pick", "pick_changed",
+           "reranked_cell"]
 
 #: How many of the search's best complete trials are retrained (the defaults come on top).
 TOP = 3
@@ -150,13 +151,24 @@ def reranked_pick(method: str, domain: str, *, mode: str = "quick", generator: s
     return None if run is None else lookup(run, "full").values
 
 
-def reranked_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
-                  generator: str = "current") -> FactorizationCell | None:
-    """The tuned run of the re-ranked pick with ``seeds`` at the search's budget, scored on the
-    evaluation set (``<name>_tuned_reranked``); None until the re-ranking is stored."""
+def pick_changed(method: str, domain: str, *, mode: str = "quick", generator: str = "current") -> bool | None:
+    """Whether the re-ranked pick differs from the one-seed pick (the candidate with the best seed-0
+    score, which :func:`actlib.experiments.tuning.picked_cell` trains); None until the re-ranking
+    is stored."""
     values = reranked_pick(method, domain, mode=mode, generator=generator)
     if values is None:
         return None
+    return values["pick"] != candidates(method, domain, mode=mode, generator=generator)[0]["label"]
+
+
+def reranked_cell(method: str, domain: str, seeds: Sequence[int], *, mode: str = "quick",
+                  generator: str = "current") -> FactorizationCell | None:
+    """The tuned run of the re-ranked pick with ``seeds`` at the search's budget, scored on the
+    evaluation set (``<name>_tuned_reranked``); None until the re-ranking is stored, and None when
+    it keeps the one-seed pick (:func:`pick_changed`): the tuned cell already trains those settings."""
+    if not pick_changed(method, domain, mode=mode, generator=generator):
+        return None
+    values = reranked_pick(method, domain, mode=mode, generator=generator)
     # the settings as the journal holds them (the record's JSON copy would turn tuples into lists)
     found = candidates(method, domain, mode=mode, generator=generator)
     overrides = next(c["overrides"] for c in found if c["label"] == values["pick"])
