@@ -6,7 +6,10 @@ with five seeds, that one among them, on the same training data. If the seeds we
 the search's seed would be the best of five in a fifth of the runs and its mean rank would be 3.
 A pick chosen for how well *that seed* trained under it (a lucky initialisation, lucky minibatches)
 keeps that luck on the evaluation set, so the search's seed ranks higher, and the other four seeds
-say what the settings give a new seed. The untuned runs, whose settings no seed chose, are the
+say what the settings give a new seed. The luck is that of one floating-point path: training is
+deterministic on one machine, not across CPU models (``docs/ARCHITECTURE.md``, "Determinism"), and a
+toy-domain ACF run is sensitive enough that the same trial retrained on another machine can land
+elsewhere in its seeds' spread, so the tuned run keeps the trial's draw only where both ran alike. The untuned runs, whose settings no seed chose, are the
 control.
 
 Nothing here trains: it reads the stored, current runs of Chapters 3 and 4 (Chapter 3's tuned and
