@@ -100,7 +100,7 @@ class RerankRun(Run):
     def as_config(self) -> dict[str, Any]:
         found = candidates(self.method, self.domain, mode=self.mode, generator=self.generator) or []
         spec = study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
-        return {"spec": spec.attrs(), "top": TOP, "rerank_seeds": list(RERANK_SEEDS),
+        return {"spec": spec.attrs(), "seeds": list(self.seeds), "top": TOP, "rerank_seeds": list(RERANK_SEEDS),
                 "candidates": [{**c, "overrides": _jsonable(c["overrides"])} for c in found]}
 
     @property
