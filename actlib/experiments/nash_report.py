@@ -351,15 +351,16 @@ def _plateau_scores(domain: str) -> dict[str, list[dict[str, float]]]:
     return found
 
 
-def curve_budget_scores(domain: str) -> dict[str, list[dict[str, float]]]:
+def curve_budget_scores(domain: str, tuned: dict[str, list[dict[str, float]]] | None = None
+                        ) -> dict[str, list[dict[str, float]]]:
     """Like :func:`seed_scores` (tuned), each method at the budget its pick's learning curve justifies:
     the plateau cell (:func:`_plateau_scores`) where the curve plateaus past the searches' budget,
     the tuned cell itself where it plateaus within it. An adapter variant follows ACF's curve (its
     pretraining's budget; the adapter's budget is its search's). A method whose curve or plateau
-    cell is not stored is left out."""
+    cell is not stored is left out. ``tuned``: :func:`seed_scores` of ``domain``, when the caller has them."""
     from actlib.experiments.learning_curves import plateau_step
 
-    tuned, longer, found = seed_scores(domain), _plateau_scores(domain), {}
+    tuned, longer, found = tuned or seed_scores(domain), _plateau_scores(domain), {}
     for method in METHODS:
         curve = _curve(domain, method)
         if curve is None:
@@ -380,7 +381,8 @@ def curve_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS),
 
     rows, changes = [], []
     for domain in domains:
-        tuned, longer = seed_scores(domain), curve_budget_scores(domain)
+        tuned = seed_scores(domain)
+        longer = curve_budget_scores(domain, tuned)
         for method in methods:
             curve = _curve(domain, method)
             if curve is None:

@@ -97,26 +97,32 @@ class RerankRun(Run):
     def name(self) -> str:
         return f"{study_name(self.method, self.domain, self.mode, self.generator)}_rerank"
 
+    @property
+    def spec(self):
+        """The search's :class:`~actlib.experiments.tuning.StudySpec` (budget, data seeds)."""
+        return study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
+
+    def candidates(self) -> list[dict[str, Any]] | None:
+        """:func:`candidates` of the search."""
+        return candidates(self.method, self.domain, mode=self.mode, generator=self.generator)
+
     def as_config(self) -> dict[str, Any]:
-        found = candidates(self.method, self.domain, mode=self.mode, generator=self.generator) or []
-        spec = study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
+        found, spec = self.candidates() or [], self.spec
         return {"spec": spec.attrs(), "seeds": list(self.seeds), "top": TOP, "rerank_seeds": list(RERANK_SEEDS),
                 "candidates": [{**c, "overrides": _jsonable(c["overrides"])} for c in found]}
 
     @property
     def budget(self) -> str:
-        spec = study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
-        found = candidates(self.method, self.domain, mode=self.mode, generator=self.generator) or []
-        return f"{len(found)} candidates x {len(RERANK_SEEDS)} seeds, {spec.steps} steps each"
+        return f"{len(self.candidates() or [])} candidates x {len(RERANK_SEEDS)} seeds, {self.spec.steps} steps each"
 
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Train every candidate with :data:`RERANK_SEEDS` and score validation:
         ``{"candidates": [{"label", "overrides", "validation": {seed: value}, "mean"}], "pick"}``."""
-        found = candidates(self.method, self.domain, mode=self.mode, generator=self.generator)
+        found = self.candidates()
         if found is None:
             raise LookupError(f"{self.name}: the search has not finished or its defaults trial is not stored")
         start = time.perf_counter()
-        spec = study_spec(self.method, self.domain, mode=self.mode, generator=self.generator)
+        spec = self.spec
         data = StudyData(spec)
         rows = []
         for candidate in found:
