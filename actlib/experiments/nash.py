@@ -419,7 +419,9 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
     tuned cells of every (method, domain) whose searches have finished (:func:`tuned_table_cell`),
     the same trained for their learning curves' plateaus where those lie past the searches' budget
     (:func:`plateau_table_cell`), ACF's searches re-ranked on three training seeds and the Nash cells
-    pretrained on those picks (:func:`reranked_table_cell`), and where the factors the tuned ACF loses go (:mod:`actlib.experiments.lost_factors`)."""
+    pretrained on those picks (:func:`reranked_table_cell`), where the factors the tuned ACF loses go
+    (:mod:`actlib.experiments.lost_factors`) and ACF's run-to-run spread ingredient by ingredient
+    (:mod:`actlib.experiments.acf_spread`)."""
     wanted = tuple(methods or ("nash", *BASELINES))
     chosen = tuple(domains or (*TOY_DBN_DOMAINS, *TABLE_4_3_DOMAINS))
     out: list[Run] = []
@@ -451,6 +453,9 @@ def runs(mode: str, domains: Sequence[str] | None = None, methods: Sequence[str]
 
             lost = (lost_factors_cell(domain) for domain in chosen if domain in TOY_DBN_DOMAINS)
             out += [cell for cell in lost if cell is not None]
+            from actlib.experiments.acf_spread import SPREAD_DOMAINS, spread_runs
+
+            out += spread_runs([domain for domain in SPREAD_DOMAINS if domain in chosen])
     return out
 
 

@@ -1,0 +1,206 @@
+"""ACF's run-to-run spread on the toy DBN domains, one ingredient at a time (Chapter 4, issue 19).
+
+Seeds of one ACF setting span 0.55–0.90 of validation d̄ on the diagonal domain (stop 38), where the
+thesis's Table 4.2 reports standard deviations of 0.04–0.26; :mod:`actlib.experiments.lost_factors`
+finds the low seeds *split* a factor over two latents or lose it (*absent*, often beside a dead
+latent). This controlled run asks which ingredient of our ACF makes a run split or lose a factor.
+
+A :class:`SpreadRun` trains ACF's defaults (:func:`actlib.experiments.factorization.make_cell`,
+all λ = 1) with one ingredient of :data:`INGREDIENTS` changed, with :data:`SEEDS` training seeds, on
+the data and budget of the domain's ACF search (:func:`actlib.experiments.tuning.study_spec` on the
+reference generator, :data:`actlib.experiments.nash.TABLE_4_1_GENERATOR`), and scores every seed on
+the search's **validation** set (:class:`actlib.experiments.tuning.StudyData`): the corrected mean
+diagonal d̄ (Eq. 4.32, the search's objective), the kind of every factor
+(:func:`actlib.experiments.lost_factors.classify_factors`: held, split, mixed or absent, from the
+per-latent R² matrix and the joint R² of all latents) and the number of dead latents. The evaluation
+set is never touched: this picks nothing, but what it finds may pick a setting later.
+
+:func:`compare` sets each ingredient's seeds against the defaults': the difference of the means
+with a bootstrap 95% interval, and the standard deviations.
+
+Results ``data/results/ch4_<domain>_acf_spread_<ingredient>.json``, values ``{"per_seed": [{"seed",
+"corrected_diag", "diag", "r2", "joint_r2", "latent_std", "dead_latents", "factors"}], "timing_s"}``.
+CLI: ``python -m actlib.reproduce ch4 --mode full --only ch4_dbn_diagonal_acf_spread_defaults ...``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from actlib.experiments.protocol import Run
+
+__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare"]
+
+#: One change from ACF's defaults per ingredient (``make_cell`` overrides; ``method_config`` goes on
+#: top of the defaults, so the 32 sampled negatives stay unless changed).
+INGREDIENTS: dict[str, dict[str, Any]] = {
+    "defaults": {},
+    "linear_latents": {"method_config": {"encoder_bounded": False}},  # no tanh on z
+    "all_negatives": {"method_config": {"n_negatives": None}},  # Algorithm 1's N - 1 in-batch negatives
+    "no_noise": {"method_config": {"noise_std": 0.0}},  # Algorithm 1, line 3 off
+    "more_noise": {"method_config": {"noise_std": 0.2}},
+    "no_align": {"method_config": {"lambda_align": 0.0}},  # L_align off: what carries the factors?
+    "batch_512": {"batch_size": 512},  # 4x the batch: less gradient noise per step
+    "low_lr": {"learning_rate": 3e-4},
+}
+#: Training seeds of every ingredient (seed 0 is the searches' own, :data:`~actlib.experiments.tuning.TUNING_SEED`).
+SEEDS = tuple(range(8))
+#: The toy domains the spread is measured on: the two where the thesis's ACF is best (Table 4.2).
+SPREAD_DOMAINS = ("dbn_diagonal", "dbn_dense_dag")
+
+
+def _generator() -> str:
+    from actlib.experiments.nash import TABLE_4_1_GENERATOR
+
+    return TABLE_4_1_GENERATOR
+
+
+@dataclasses.dataclass(frozen=True)
+class SpreadRun(Run):
+    """ACF's defaults with one ingredient changed, trained with several seeds (module docstring).
+
+    Attributes:
+        domain: a toy DBN domain.
+        ingredient: a key of :data:`INGREDIENTS`.
+        seeds: training seeds.
+        steps, n_train, n_eval: the budget (None: the domain's ACF search's; small values for tests).
+    """
+
+    domain: str
+    ingredient: str
+    seeds: tuple[int, ...] = SEEDS
+    steps: int | None = None
+    n_train: int | None = None
+    n_eval: int | None = None
+
+    def __post_init__(self):
+        from actlib.experiments.factorization import TOY_DBN_DOMAINS
+
+        if self.domain not in TOY_DBN_DOMAINS:
+            raise KeyError(f"domain must be a toy DBN domain {sorted(TOY_DBN_DOMAINS)}; got {self.domain!r}")
+        if self.ingredient not in INGREDIENTS:
+            raise KeyError(f"unknown ingredient {self.ingredient!r}; known: {sorted(INGREDIENTS)}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds must be distinct and at least one; got {self.seeds!r}")
+
+    @property
+    def name(self) -> str:
+        return f"ch4_{self.domain}_acf_spread_{self.ingredient}"
+
+    @property
+    def spec(self):
+        """The domain's ACF search's :class:`~actlib.experiments.tuning.StudySpec` (data, budget)."""
+        from actlib.experiments.tuning import study_spec
+
+        return study_spec("acf", self.domain, mode="quick", generator=_generator(), steps=self.steps,
+                          n_train=self.n_train, n_eval=self.n_eval)
+
+    def cell(self):
+        """The :class:`~actlib.experiments.factorization.FactorizationCell` every seed trains."""
+        from actlib.experiments.tuning import _trial_cell
+
+        return _trial_cell(self.spec, INGREDIENTS[self.ingredient])
+
+    def as_config(self) -> dict[str, Any]:
+        from actlib.experiments.nash_report import HELD_R2
+
+        cell = self.cell()
+        return {"domain": self.domain, "ingredient": self.ingredient, "seeds": list(self.seeds),
+                "spec": self.spec.attrs(), "cell": {**cell.as_config(), "config_hash": cell.config_hash},
+                "scored_on": "validation", "held_r2": HELD_R2}
+
+    @property
+    def budget(self) -> str:
+        return f"{len(self.seeds)} seed(s), {self.spec.steps} steps"
+
+    def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Train and score every seed on validation (module docstring)."""
+        from actlib.experiments.lost_factors import DEAD_STD, classify_factors
+        from actlib.experiments.nash_report import HELD_R2
+        from actlib.experiments.tuning import TUNING_SEED, StudyData, cell_trainer
+        from actlib.metrics import r2_matrix
+
+        start = time.perf_counter()
+        spec, cell = self.spec, self.cell()
+        data = StudyData(spec)
+        states = np.asarray(data.validation.state)
+        rows = []
+        for seed in self.seeds:
+            trainer = cell_trainer(cell, data, seed=seed)
+            finite = trainer.advance(spec.steps, math.gcd(*spec.report_steps, spec.steps))
+            row: dict[str, Any] = {"seed": int(seed), "finite": bool(finite)}
+            if finite:
+                z = np.asarray(trainer.encode(data.validation.obs))
+                scores = data.score(z)
+                r2 = r2_matrix(z, states, seed=TUNING_SEED)
+                joint = r2_matrix(z, states, z_blocks=[list(range(z.shape[1]))], seed=TUNING_SEED)[0]
+                std = z.std(axis=0)
+                row.update(corrected_diag=float(scores["value"]), diag=float(scores["diag"]), r2=r2.tolist(),
+                           joint_r2=joint.tolist(), latent_std=std.tolist(),
+                           dead_latents=int((std < DEAD_STD * std.max()).sum()),
+                           factors=classify_factors(r2, joint, HELD_R2))
+            rows.append(row)
+            if progress:
+                print(f"{self.name}: seed {seed}: d̄ {row.get('corrected_diag')} {row.get('factors')}", flush=True)
+        return {"per_seed": rows, "timing_s": {"total": time.perf_counter() - start}}
+
+
+def spread_runs(domains: Sequence[str] = SPREAD_DOMAINS) -> list[SpreadRun]:
+    """Every ingredient's :class:`SpreadRun` on each of ``domains``."""
+    return [SpreadRun(domain, ingredient) for domain in domains for ingredient in INGREDIENTS]
+
+
+def stored_spread(domain: str, ingredient: str) -> dict[str, Any] | None:
+    """The stored, current full-mode values of ``SpreadRun(domain, ingredient)``, or None."""
+    from actlib.results import lookup
+
+    return lookup(SpreadRun(domain, ingredient), "full").values
+
+
+def _bootstrap_difference(a: np.ndarray, b: np.ndarray, *, seed: int, n: int = 10_000) -> tuple[float, float]:
+    """95% percentile interval of ``mean(a) - mean(b)``, each resampled with replacement."""
+    rng = np.random.default_rng(seed)
+    draws = rng.choice(a, (n, len(a))).mean(axis=1) - rng.choice(b, (n, len(b))).mean(axis=1)
+    low, high = np.percentile(draws, [2.5, 97.5])
+    return float(low), float(high)
+
+
+def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -> list[dict[str, Any]]:
+    """One row per ingredient of ``{ingredient: values}`` (a :class:`SpreadRun`'s values; the
+    ``"defaults"`` entry is the reference): ``{"ingredient", "n", "mean", "std", "min", "max",
+    "difference", "interval", "kinds", "dead_latents", "diverged"}``, where ``difference`` is the mean
+    minus the defaults' mean with its bootstrap 95% ``interval`` (None for the defaults), ``kinds``
+    counts :data:`~actlib.experiments.lost_factors.FACTOR_KINDS` over the factors of every seed that
+    trained to finite losses, and a seed that ``diverged`` counts as d̄ = 0. Raises KeyError without
+    ``"defaults"``."""
+    from actlib.experiments.lost_factors import FACTOR_KINDS
+
+    if "defaults" not in per_ingredient:
+        raise KeyError(f"compare needs the 'defaults' entry; got {sorted(per_ingredient)}")
+
+    def scores(values) -> np.ndarray:
+        return np.array([row["corrected_diag"] if row["finite"] else 0.0 for row in values["per_seed"]])
+
+    reference = scores(per_ingredient["defaults"])
+    rows = []
+    for ingredient, values in per_ingredient.items():
+        d = scores(values)
+        kinds = dict.fromkeys(FACTOR_KINDS, 0)
+        finite = [row for row in values["per_seed"] if row["finite"]]
+        for row in finite:
+            for kind in row["factors"]:
+                kinds[kind] += 1
+        is_reference = ingredient == "defaults"
+        rows.append({"ingredient": ingredient, "n": len(d), "mean": float(d.mean()),
+                     "std": float(d.std(ddof=1)) if len(d) > 1 else 0.0, "min": float(d.min()), "max": float(d.max()),
+                     "difference": None if is_reference else float(d.mean() - reference.mean()),
+                     "interval": None if is_reference else _bootstrap_difference(d, reference, seed=seed),
+                     "kinds": kinds, "dead_latents": sum(row["dead_latents"] for row in finite),
+                     "diverged": len(values["per_seed"]) - len(finite)})
+    return rows
