@@ -35,7 +35,7 @@ import numpy as np
 
 from actlib.experiments.protocol import Run
 
-__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare"]
+__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare", "summarise"]
 
 #: One change from ACF's defaults per ingredient (``make_cell`` overrides; ``method_config`` goes on
 #: top of the defaults, so the 32 sampled negatives stay unless changed).
@@ -46,6 +46,7 @@ INGREDIENTS: dict[str, dict[str, Any]] = {
     "no_noise": {"method_config": {"noise_std": 0.0}},  # Algorithm 1, line 3 off
     "more_noise": {"method_config": {"noise_std": 0.2}},
     "no_align": {"method_config": {"lambda_align": 0.0}},  # L_align off: what carries the factors?
+    "strong_align": {"method_config": {"lambda_align": 4.0}},  # 4x the only term that favours a basis
     "batch_512": {"batch_size": 512},  # 4x the batch: less gradient noise per step
     "low_lr": {"learning_rate": 3e-4},
 }
@@ -204,3 +205,49 @@ def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -
                      "kinds": kinds, "dead_latents": sum(row["dead_latents"] for row in finite),
                      "diverged": len(values["per_seed"]) - len(finite)})
     return rows
+
+
+def _describe(row: Mapping[str, Any]) -> str:
+    low, high = row["interval"]
+    return f"{row['ingredient']} ({row['difference']:+.3f}, 95% CI [{low:+.3f}, {high:+.3f}])"
+
+
+def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, Any]], str]:
+    """Table rows (one per stored (domain, ingredient): mean ± std, range, difference from the
+    defaults with its interval, factor kinds) and a sentence saying, per domain with its defaults
+    stored, which ingredients move the mean with an interval clear of zero and how each changes the
+    seeds' spread, from the stored, current runs."""
+    rows, clauses, missing = [], [], 0
+    for domain in domains:
+        stored = {ingredient: stored_spread(domain, ingredient) for ingredient in INGREDIENTS}
+        missing += sum(values is None for values in stored.values())
+        if stored["defaults"] is None:
+            continue
+        compared = compare({k: v for k, v in stored.items() if v is not None})
+        for row in compared:
+            interval = row["interval"]
+            rows.append({"domain": domain, "ingredient": row["ingredient"], "seeds": row["n"],
+                         "mean d̄": row["mean"], "std": row["std"], "min": row["min"], "max": row["max"],
+                         "Δ mean": row["difference"],
+                         "95% CI of Δ": "" if interval is None else f"[{interval[0]:+.3f}, {interval[1]:+.3f}]",
+                         **{kind: count for kind, count in row["kinds"].items()}, "dead latents": row["dead_latents"],
+                         "source": f"ours: {SpreadRun(domain, row['ingredient']).name} (validation)"})
+        defaults, others = compared[0], compared[1:]
+        raise_ = [_describe(r) for r in others if r["interval"][0] > 0]
+        lower = [_describe(r) for r in others if r["interval"][1] < 0]
+        narrowest = min(others, key=lambda r: r["std"], default=None)
+        held = defaults["kinds"]["held"], sum(defaults["kinds"].values())
+        clause = (f"on {domain} the defaults' {defaults['n']} seeds score {defaults['mean']:.3f} ± {defaults['std']:.3f} "
+                  f"({defaults['min']:.3f}–{defaults['max']:.3f}; {held[0]} of {held[1]} factors held); "
+                  + (f"raised by {', '.join(raise_)}" if raise_ else "no ingredient raises the mean clear of zero")
+                  + (f"; lowered by {', '.join(lower)}" if lower else ""))
+        if narrowest is not None:
+            clause += (f"; the narrowest spread is {narrowest['ingredient']}'s (std {narrowest['std']:.3f} "
+                       f"against {defaults['std']:.3f})")
+        clauses.append(clause)
+    if not clauses:
+        return rows, "the spread runs are not stored yet"
+    sentence = "; ".join(clauses)
+    if missing:
+        sentence += f" ({missing} of {len(domains) * len(INGREDIENTS)} runs not stored yet)"
+    return rows, sentence

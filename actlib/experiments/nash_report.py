@@ -475,7 +475,7 @@ def rerank_rows(domains: Sequence[str] = tuple(TOY_DBN_DOMAINS)) -> tuple[list[d
     return rows, sentence
 
 
-#: A factor is *held* when one latent explains at least this R² of it#: A factor is *held* when one latent explains at least this R² of it, and *split* when no latent
+#: A factor is *held* when one latent explains at least this R² of it, and *split* when no latent
 #: does but the latents together do (their R² sum): a mixing an adapter can undo. Otherwise *lost*.
 HELD_R2 = 0.8
 

@@ -1,0 +1,95 @@
+"""ACF's run-to-run spread, one ingredient at a time (actlib.experiments.acf_spread)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from actlib.experiments import acf_spread, tuning
+from actlib.experiments.lost_factors import FACTOR_KINDS
+
+DOMAIN = "dbn_diagonal"
+TINY = dict(steps=30, n_train=256, n_eval=128)
+
+
+def test_each_ingredient_changes_only_its_own_settings_of_the_searchs_defaults_trial():
+    defaults = acf_spread.SpreadRun(DOMAIN, "defaults").cell()
+    search_defaults = tuning._trial_cell(tuning.study_spec("acf", DOMAIN, generator="reference"), {})
+    assert defaults.config_hash == search_defaults.config_hash  # the search's own defaults trial
+    base = {**defaults.as_config(), **dict(defaults.method_config)}
+    for ingredient, overrides in acf_spread.INGREDIENTS.items():
+        cell = acf_spread.SpreadRun(DOMAIN, ingredient).cell()
+        changed = {k for k, v in {**cell.as_config(), **dict(cell.method_config)}.items() if base.get(k) != v}
+        expected = {*overrides.get("method_config", {}), *(k for k in overrides if k != "method_config")}
+        assert changed - {"method_config"} == expected, ingredient
+        assert dict(cell.method_config)["n_negatives"] == (None if ingredient == "all_negatives" else 32)
+    names = {run.name for run in acf_spread.spread_runs()}
+    assert len(names) == len(acf_spread.INGREDIENTS) * len(acf_spread.SPREAD_DOMAINS)
+    assert "ch4_dbn_dense_dag_acf_spread_no_noise" in names
+
+
+def test_a_spread_run_scores_each_seed_on_validation_as_the_search_does():
+    run = acf_spread.SpreadRun(DOMAIN, "defaults", seeds=(0, 1), **TINY)
+    values = run.execute(progress=False)
+    rows = values["per_seed"]
+    assert [row["seed"] for row in rows] == [0, 1] and all(row["finite"] for row in rows)
+    data = tuning.StudyData(run.spec)
+    for row in rows:
+        trainer = tuning.cell_trainer(run.cell(), data, seed=row["seed"])
+        trainer.advance(run.spec.steps, math.gcd(*run.spec.report_steps, run.spec.steps))
+        assert row["corrected_diag"] == pytest.approx(data.score(trainer.encode(data.validation.obs))["value"], abs=1e-6)
+        assert len(row["factors"]) == 4 and set(row["factors"]) <= set(FACTOR_KINDS)
+        assert np.shape(row["r2"]) == (4, 4) and len(row["joint_r2"]) == 4
+    assert rows[0]["corrected_diag"] != rows[1]["corrected_diag"]  # two trainings, not one copied
+
+
+def test_compare_reports_differences_from_the_defaults_with_intervals():
+    def values(scores, kinds=("held", "split", "held", "absent")):
+        return {"per_seed": [{"seed": i, "finite": s is not None, "corrected_diag": s, "factors": list(kinds),
+                              "dead_latents": 1} for i, s in enumerate(scores)]}
+
+    rows = {r["ingredient"]: r for r in acf_spread.compare({
+        "defaults": values([0.5, 0.6, 0.7, 0.6]),
+        "better": values([0.8, 0.9, 0.85, 0.85], kinds=("held",) * 4),
+        "diverging": values([0.6, None, 0.6, 0.6])})}
+    assert rows["defaults"]["difference"] is None and rows["defaults"]["mean"] == pytest.approx(0.6)
+    better = rows["better"]
+    assert better["difference"] == pytest.approx(0.25)
+    assert 0 < better["interval"][0] < 0.25 < better["interval"][1]
+    assert better["kinds"] == {"held": 16, "split": 0, "mixed": 0, "absent": 0}
+    diverging = rows["diverging"]
+    assert diverging["diverged"] == 1 and diverging["mean"] == pytest.approx(0.45)  # a diverged seed scores 0
+    assert sum(diverging["kinds"].values()) == 12 and diverging["dead_latents"] == 3
+    assert rows["defaults"]["std"] == pytest.approx(np.std([0.5, 0.6, 0.7, 0.6], ddof=1))
+    with pytest.raises(KeyError, match="defaults"):
+        acf_spread.compare({"better": values([0.8])})
+
+
+def test_bad_arguments_are_refused_by_name():
+    with pytest.raises(KeyError, match="toy DBN"):
+        acf_spread.SpreadRun("taxi", "defaults")
+    with pytest.raises(KeyError, match="ingredient"):
+        acf_spread.SpreadRun(DOMAIN, "bigger")
+    with pytest.raises(ValueError, match="seeds"):
+        acf_spread.SpreadRun(DOMAIN, "defaults", seeds=(1, 1))
+
+
+def test_the_summary_names_the_ingredients_whose_interval_clears_zero(monkeypatch):
+    def values(scores):
+        return {"per_seed": [{"seed": i, "finite": True, "corrected_diag": s, "factors": ["held"] * 4,
+                              "dead_latents": 0} for i, s in enumerate(scores)]}
+
+    stored = {"defaults": values([0.5, 0.6, 0.7, 0.6]), "batch_512": values([0.8, 0.9, 0.85, 0.85]),
+              "no_noise": values([0.55, 0.6, 0.65, 0.6]), "no_align": values([0.1, 0.2, 0.15, 0.15])}
+    monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: (
+        stored.get(ingredient) if domain == DOMAIN else None))
+    rows, sentence = acf_spread.summarise((DOMAIN, "dbn_dense_dag"))
+    assert [row["ingredient"] for row in rows] == ["defaults", "no_noise", "no_align", "batch_512"]
+    assert "raised by batch_512 (+0.250" in sentence and "lowered by no_align (-0.450" in sentence
+    assert "no_noise (" not in sentence.split("narrowest")[0]  # its interval holds zero
+    assert "narrowest spread is no_noise's" in sentence
+    assert f"({2 * len(acf_spread.INGREDIENTS) - 4} of {2 * len(acf_spread.INGREDIENTS)} runs not stored yet)" in sentence
+    monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: None)
+    assert acf_spread.summarise((DOMAIN,)) == ([], "the spread runs are not stored yet")
