@@ -89,7 +89,7 @@ def test_the_summary_names_the_ingredients_whose_interval_clears_zero(monkeypatc
     assert [row["ingredient"] for row in rows] == ["defaults", "no_noise", "no_align", "batch_512"]
     assert "raised by batch_512 (+0.250" in sentence and "lowered by no_align (-0.450" in sentence
     assert "no_noise (" not in sentence.split("narrowest")[0]  # its interval holds zero
-    assert "narrowest spread is no_noise's" in sentence
+    assert "narrowest spread is that of no_noise" in sentence
     assert f"({2 * len(acf_spread.INGREDIENTS) - 4} of {2 * len(acf_spread.INGREDIENTS)} runs not stored yet)" in sentence
     monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: None)
     assert acf_spread.summarise((DOMAIN,)) == ([], "the spread runs are not stored yet")

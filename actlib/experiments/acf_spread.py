@@ -217,6 +217,8 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
     defaults with its interval, factor kinds) and a sentence saying, per domain with its defaults
     stored, which ingredients move the mean with an interval clear of zero and how each changes the
     seeds' spread, from the stored, current runs."""
+    from actlib.experiments.thesis_numbers import TABLE_4_2
+
     rows, clauses, missing = [], [], 0
     for domain in domains:
         stored = {ingredient: stored_spread(domain, ingredient) for ingredient in INGREDIENTS}
@@ -237,12 +239,14 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
         lower = [_describe(r) for r in others if r["interval"][1] < 0]
         narrowest = min(others, key=lambda r: r["std"], default=None)
         held = defaults["kinds"]["held"], sum(defaults["kinds"].values())
-        clause = (f"on {domain} the defaults' {defaults['n']} seeds score {defaults['mean']:.3f} ± {defaults['std']:.3f} "
-                  f"({defaults['min']:.3f}–{defaults['max']:.3f}; {held[0]} of {held[1]} factors held); "
+        thesis_mean, thesis_std = TABLE_4_2["acf"][domain]["diag"]
+        clause = (f"on {domain.removeprefix('dbn_')} the defaults' {defaults['n']} seeds score {defaults['mean']:.3f} ± {defaults['std']:.3f} "
+                  f"({defaults['min']:.3f}–{defaults['max']:.3f}; {held[0]} of {held[1]} factors held; the thesis's "
+                  f"tuned ACF, Table 4.2: {thesis_mean:.3f} ± {thesis_std:.3f} on its test set); "
                   + (f"raised by {', '.join(raise_)}" if raise_ else "no ingredient raises the mean clear of zero")
                   + (f"; lowered by {', '.join(lower)}" if lower else ""))
         if narrowest is not None:
-            clause += (f"; the narrowest spread is {narrowest['ingredient']}'s (std {narrowest['std']:.3f} "
+            clause += (f"; the narrowest spread is that of {narrowest['ingredient']} (std {narrowest['std']:.3f} "
                        f"against {defaults['std']:.3f})")
         clauses.append(clause)
     if not clauses:
