@@ -63,6 +63,7 @@ def test_compare_reports_differences_from_the_defaults_with_intervals():
     assert diverging["diverged"] == 1 and diverging["mean"] == pytest.approx(0.45)  # a diverged seed scores 0
     assert sum(diverging["kinds"].values()) == 12 and diverging["dead_latents"] == 3
     assert rows["defaults"]["std"] == pytest.approx(np.std([0.5, 0.6, 0.7, 0.6], ddof=1))
+    assert rows["defaults"]["spread_p"] is None and 0 < better["spread_p"] <= 1
     with pytest.raises(KeyError, match="defaults"):
         acf_spread.compare({"better": values([0.8])})
 
@@ -89,7 +90,22 @@ def test_the_summary_names_the_ingredients_whose_interval_clears_zero(monkeypatc
     assert [row["ingredient"] for row in rows] == ["defaults", "no_noise", "no_align", "batch_512"]
     assert "raised by batch_512 (+0.250" in sentence and "lowered by no_align (-0.450" in sentence
     assert "no_noise (" not in sentence.split("narrowest")[0]  # its interval holds zero
-    assert "narrowest spread is that of no_noise" in sentence
+    assert "no ingredient narrows the seeds' spread at p < 0.05" in sentence  # four seeds: too few to tell
+    assert "the narrowest, no_noise" in sentence
     assert f"({2 * len(acf_spread.INGREDIENTS) - 4} of {2 * len(acf_spread.INGREDIENTS)} runs not stored yet)" in sentence
     monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: None)
     assert acf_spread.summarise((DOMAIN,)) == ([], "the spread runs are not stored yet")
+
+
+def test_a_clearly_narrower_ingredient_is_named_by_its_spread_test(monkeypatch):
+    rng = np.random.default_rng(0)
+
+    def values(scores):
+        return {"per_seed": [{"seed": i, "finite": True, "corrected_diag": float(v), "factors": ["held"] * 4,
+                              "dead_latents": 0} for i, v in enumerate(scores)]}
+
+    stored = {"defaults": values(0.6 + 0.2 * rng.standard_normal(12)),
+              "batch_512": values(0.6 + 0.01 * rng.standard_normal(12))}
+    monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: stored.get(ingredient))
+    _, sentence = acf_spread.summarise((DOMAIN,))
+    assert "narrower seeds (Brown–Forsythe p < 0.05) with batch_512" in sentence

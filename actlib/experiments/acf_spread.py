@@ -35,7 +35,7 @@ import numpy as np
 
 from actlib.experiments.protocol import Run
 
-__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare", "summarise"]
+__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_ALPHA", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare", "summarise"]
 
 #: One change from ACF's defaults per ingredient (``make_cell`` overrides; ``method_config`` goes on
 #: top of the defaults, so the 32 sampled negatives stay unless changed).
@@ -52,6 +52,8 @@ INGREDIENTS: dict[str, dict[str, Any]] = {
 }
 #: Training seeds of every ingredient (seed 0 is the searches' own, :data:`~actlib.experiments.tuning.TUNING_SEED`).
 SEEDS = tuple(range(8))
+#: :func:`summarise` names an ingredient as narrowing the seeds' spread below this Brown–Forsythe p-value.
+SPREAD_ALPHA = 0.05
 #: The toy domains the spread is measured on: the two where the thesis's ACF is best (Table 4.2).
 SPREAD_DOMAINS = ("dbn_diagonal", "dbn_dense_dag")
 
@@ -172,11 +174,22 @@ def _bootstrap_difference(a: np.ndarray, b: np.ndarray, *, seed: int, n: int = 1
     return float(low), float(high)
 
 
+def _equal_spread_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Brown–Forsythe p-value (Levene's test about the medians) that ``a`` and ``b`` spread alike."""
+    from scipy.stats import levene
+
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return 1.0
+    return float(levene(a, b, center="median").pvalue)
+
+
 def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -> list[dict[str, Any]]:
     """One row per ingredient of ``{ingredient: values}`` (a :class:`SpreadRun`'s values; the
     ``"defaults"`` entry is the reference): ``{"ingredient", "n", "mean", "std", "min", "max",
-    "difference", "interval", "kinds", "dead_latents", "diverged"}``, where ``difference`` is the mean
-    minus the defaults' mean with its bootstrap 95% ``interval`` (None for the defaults), ``kinds``
+    "difference", "interval", "spread_p", "kinds", "dead_latents", "diverged"}``, where ``difference`` is
+    the mean minus the defaults' mean with its bootstrap 95% ``interval`` and ``spread_p`` the
+    Brown–Forsythe p-value that the seeds spread as the defaults' do (both None for the defaults;
+    per comparison, not corrected for the several ingredients), ``kinds``
     counts :data:`~actlib.experiments.lost_factors.FACTOR_KINDS` over the factors of every seed that
     trained to finite losses, and a seed that ``diverged`` counts as d̄ = 0. Raises KeyError without
     ``"defaults"``."""
@@ -202,6 +215,7 @@ def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -
                      "std": float(d.std(ddof=1)) if len(d) > 1 else 0.0, "min": float(d.min()), "max": float(d.max()),
                      "difference": None if is_reference else float(d.mean() - reference.mean()),
                      "interval": None if is_reference else _bootstrap_difference(d, reference, seed=seed),
+                     "spread_p": None if is_reference else _equal_spread_p(d, reference),
                      "kinds": kinds, "dead_latents": sum(row["dead_latents"] for row in finite),
                      "diverged": len(values["per_seed"]) - len(finite)})
     return rows
@@ -214,9 +228,9 @@ def _describe(row: Mapping[str, Any]) -> str:
 
 def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, Any]], str]:
     """Table rows (one per stored (domain, ingredient): mean ± std, range, difference from the
-    defaults with its interval, factor kinds) and a sentence saying, per domain with its defaults
-    stored, which ingredients move the mean with an interval clear of zero and how each changes the
-    seeds' spread, from the stored, current runs."""
+    defaults with its interval, the spread's p-value, factor kinds) and a sentence saying, per domain
+    with its defaults stored, which ingredients move the mean with an interval clear of zero and
+    which narrow the seeds' spread (p < :data:`SPREAD_ALPHA`), from the stored, current runs."""
     from actlib.experiments.thesis_numbers import TABLE_4_2
 
     rows, clauses, missing = [], [], 0
@@ -230,13 +244,14 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
             interval = row["interval"]
             rows.append({"domain": domain, "ingredient": row["ingredient"], "seeds": row["n"],
                          "mean d̄": row["mean"], "std": row["std"], "min": row["min"], "max": row["max"],
-                         "Δ mean": row["difference"],
+                         "Δ mean": row["difference"], "spread p": row["spread_p"],
                          "95% CI of Δ": "" if interval is None else f"[{interval[0]:+.3f}, {interval[1]:+.3f}]",
                          **{kind: count for kind, count in row["kinds"].items()}, "dead latents": row["dead_latents"],
                          "source": f"ours: {SpreadRun(domain, row['ingredient']).name} (validation)"})
         defaults, others = compared[0], compared[1:]
         raise_ = [_describe(r) for r in others if r["interval"][0] > 0]
         lower = [_describe(r) for r in others if r["interval"][1] < 0]
+        narrower = [r for r in others if r["std"] < defaults["std"] and r["spread_p"] < SPREAD_ALPHA]
         narrowest = min(others, key=lambda r: r["std"], default=None)
         held = defaults["kinds"]["held"], sum(defaults["kinds"].values())
         thesis_mean, thesis_std = TABLE_4_2["acf"][domain]["diag"]
@@ -245,9 +260,14 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
                   f"tuned ACF, Table 4.2: {thesis_mean:.3f} ± {thesis_std:.3f} on its test set); "
                   + (f"raised by {', '.join(raise_)}" if raise_ else "no ingredient raises the mean clear of zero")
                   + (f"; lowered by {', '.join(lower)}" if lower else ""))
-        if narrowest is not None:
-            clause += (f"; the narrowest spread is that of {narrowest['ingredient']} (std {narrowest['std']:.3f} "
-                       f"against {defaults['std']:.3f})")
+        if narrower:
+            clause += "; narrower seeds (Brown–Forsythe p < {:g}) with {}".format(SPREAD_ALPHA, ", ".join(
+                f"{r['ingredient']} (std {r['std']:.3f} against {defaults['std']:.3f}, p = {r['spread_p']:.2f})"
+                for r in narrower))
+        elif narrowest is not None:
+            clause += (f"; no ingredient narrows the seeds' spread at p < {SPREAD_ALPHA:g} (Brown–Forsythe; the "
+                       f"narrowest, {narrowest['ingredient']}: std {narrowest['std']:.3f} against "
+                       f"{defaults['std']:.3f}, p = {narrowest['spread_p']:.2f})")
         clauses.append(clause)
     if not clauses:
         return rows, "the spread runs are not stored yet"
