@@ -93,6 +93,9 @@ def test_the_summary_names_the_ingredients_whose_interval_clears_zero(monkeypatc
     assert "no ingredient narrows the seeds' spread at p < 0.05" in sentence  # four seeds: too few to tell
     assert "the narrowest, no_noise" in sentence
     assert f"({2 * len(acf_spread.INGREDIENTS) - 4} of {2 * len(acf_spread.INGREDIENTS)} runs not stored yet)" in sentence
+    stored.clear()
+    stored.update(defaults=values([0.5, 0.6, 0.7, 0.6]), no_noise=values([0.3, 0.6, 0.9, 0.6]))
+    assert "no ingredient spreads the seeds less than the defaults" in acf_spread.summarise((DOMAIN,))[1]
     monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: None)
     assert acf_spread.summarise((DOMAIN,)) == ([], "the spread runs are not stored yet")
 

@@ -264,6 +264,8 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
             clause += "; narrower seeds (Brown–Forsythe p < {:g}) with {}".format(SPREAD_ALPHA, ", ".join(
                 f"{r['ingredient']} (std {r['std']:.3f} against {defaults['std']:.3f}, p = {r['spread_p']:.2f})"
                 for r in narrower))
+        elif narrowest is not None and narrowest["std"] >= defaults["std"]:
+            clause += "; no ingredient spreads the seeds less than the defaults"
         elif narrowest is not None:
             clause += (f"; no ingredient narrows the seeds' spread at p < {SPREAD_ALPHA:g} (Brown–Forsythe; the "
                        f"narrowest, {narrowest['ingredient']}: std {narrowest['std']:.3f} against "
