@@ -64,6 +64,8 @@ def test_compare_reports_differences_from_the_defaults_with_intervals():
     assert sum(diverging["kinds"].values()) == 12 and diverging["dead_latents"] == 3
     assert rows["defaults"]["std"] == pytest.approx(np.std([0.5, 0.6, 0.7, 0.6], ddof=1))
     assert rows["defaults"]["spread_p"] is None and 0 < better["spread_p"] <= 1
+    assert better["absent_p"] == pytest.approx(0.1012, abs=1e-4)  # Fisher: 0 of 16 absent against 4 of 16
+
     with pytest.raises(KeyError, match="defaults"):
         acf_spread.compare({"better": values([0.8])})
 
@@ -112,3 +114,14 @@ def test_a_clearly_narrower_ingredient_is_named_by_its_spread_test(monkeypatch):
     monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: stored.get(ingredient))
     _, sentence = acf_spread.summarise((DOMAIN,))
     assert "narrower seeds (Brown–Forsythe p < 0.05) with batch_512" in sentence
+
+
+def test_an_ingredient_that_keeps_every_factor_is_named_by_its_absent_count(monkeypatch):
+    def values(kinds):
+        return {"per_seed": [{"seed": i, "finite": True, "corrected_diag": 0.5 + 0.01 * i, "factors": list(kinds),
+                              "dead_latents": 0} for i in range(8)]}
+
+    stored = {"defaults": values(("held", "absent", "split", "absent")), "no_align": values(("split",) * 4)}
+    monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: stored.get(ingredient))
+    _, sentence = acf_spread.summarise((DOMAIN,))
+    assert "fewer absent factors (Fisher p < 0.05) with no_align (0 against 16 of 32" in sentence

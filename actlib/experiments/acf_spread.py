@@ -183,13 +183,24 @@ def _equal_spread_p(a: np.ndarray, b: np.ndarray) -> float:
     return float(levene(a, b, center="median").pvalue)
 
 
+def _absent_p(kinds: Mapping[str, int], reference: Mapping[str, int]) -> float:
+    """Two-sided Fisher exact p-value that absent factors are as frequent as in ``reference``."""
+    from scipy.stats import fisher_exact
+
+    table = [[kinds["absent"], sum(kinds.values()) - kinds["absent"]],
+             [reference["absent"], sum(reference.values()) - reference["absent"]]]
+    return float(fisher_exact(table).pvalue)
+
+
 def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -> list[dict[str, Any]]:
     """One row per ingredient of ``{ingredient: values}`` (a :class:`SpreadRun`'s values; the
     ``"defaults"`` entry is the reference): ``{"ingredient", "n", "mean", "std", "min", "max",
-    "difference", "interval", "spread_p", "kinds", "dead_latents", "diverged"}``, where ``difference`` is
+    "difference", "interval", "spread_p", "kinds", "absent_p", "dead_latents", "diverged"}`` (the
+    defaults first), where ``difference`` is
     the mean minus the defaults' mean with its bootstrap 95% ``interval`` and ``spread_p`` the
     Brown–Forsythe p-value that the seeds spread as the defaults' do (both None for the defaults;
-    per comparison, not corrected for the several ingredients), ``kinds``
+    per comparison, not corrected for the several ingredients; so is ``absent_p``, Fisher's exact
+    test that absent factors are as frequent as the defaults'), ``kinds``
     counts :data:`~actlib.experiments.lost_factors.FACTOR_KINDS` over the factors of every seed that
     trained to finite losses, and a seed that ``diverged`` counts as d̄ = 0. Raises KeyError without
     ``"defaults"``."""
@@ -203,7 +214,8 @@ def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -
 
     reference = scores(per_ingredient["defaults"])
     rows = []
-    for ingredient, values in per_ingredient.items():
+    order = ["defaults", *(name for name in per_ingredient if name != "defaults")]
+    for ingredient, values in ((name, per_ingredient[name]) for name in order):
         d = scores(values)
         kinds = dict.fromkeys(FACTOR_KINDS, 0)
         finite = [row for row in values["per_seed"] if row["finite"]]
@@ -211,12 +223,15 @@ def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -
             for kind in row["factors"]:
                 kinds[kind] += 1
         is_reference = ingredient == "defaults"
+        if is_reference:
+            reference_kinds = kinds
         rows.append({"ingredient": ingredient, "n": len(d), "mean": float(d.mean()),
                      "std": float(d.std(ddof=1)) if len(d) > 1 else 0.0, "min": float(d.min()), "max": float(d.max()),
                      "difference": None if is_reference else float(d.mean() - reference.mean()),
                      "interval": None if is_reference else _bootstrap_difference(d, reference, seed=seed),
                      "spread_p": None if is_reference else _equal_spread_p(d, reference),
-                     "kinds": kinds, "dead_latents": sum(row["dead_latents"] for row in finite),
+                     "kinds": kinds, "absent_p": None if is_reference else _absent_p(kinds, reference_kinds),
+                     "dead_latents": sum(row["dead_latents"] for row in finite),
                      "diverged": len(values["per_seed"]) - len(finite)})
     return rows
 
@@ -229,8 +244,9 @@ def _describe(row: Mapping[str, Any]) -> str:
 def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, Any]], str]:
     """Table rows (one per stored (domain, ingredient): mean ± std, range, difference from the
     defaults with its interval, the spread's p-value, factor kinds) and a sentence saying, per domain
-    with its defaults stored, which ingredients move the mean with an interval clear of zero and
-    which narrow the seeds' spread (p < :data:`SPREAD_ALPHA`), from the stored, current runs."""
+    with its defaults stored, which ingredients move the mean with an interval clear of zero, which
+    narrow the seeds' spread and which change how often a factor is absent (p < :data:`SPREAD_ALPHA`),
+    from the stored, current runs."""
     from actlib.experiments.thesis_numbers import TABLE_4_2
 
     rows, clauses, missing = [], [], 0
@@ -246,7 +262,8 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
                          "mean d̄": row["mean"], "std": row["std"], "min": row["min"], "max": row["max"],
                          "Δ mean": row["difference"], "spread p": row["spread_p"],
                          "95% CI of Δ": "" if interval is None else f"[{interval[0]:+.3f}, {interval[1]:+.3f}]",
-                         **{kind: count for kind, count in row["kinds"].items()}, "dead latents": row["dead_latents"],
+                         **{kind: count for kind, count in row["kinds"].items()}, "absent p": row["absent_p"],
+                         "dead latents": row["dead_latents"],
                          "source": f"ours: {SpreadRun(domain, row['ingredient']).name} (validation)"})
         defaults, others = compared[0], compared[1:]
         raise_ = [_describe(r) for r in others if r["interval"][0] > 0]
@@ -270,6 +287,13 @@ def summarise(domains: Sequence[str] = SPREAD_DOMAINS) -> tuple[list[dict[str, A
             clause += (f"; no ingredient narrows the seeds' spread at p < {SPREAD_ALPHA:g} (Brown–Forsythe; the "
                        f"narrowest, {narrowest['ingredient']}: std {narrowest['std']:.3f} against "
                        f"{defaults['std']:.3f}, p = {narrowest['spread_p']:.2f})")
+        fewer = [r for r in others if r["kinds"]["absent"] < defaults["kinds"]["absent"] and r["absent_p"] < SPREAD_ALPHA]
+        more = [r for r in others if r["kinds"]["absent"] > defaults["kinds"]["absent"] and r["absent_p"] < SPREAD_ALPHA]
+        for label, found in (("fewer", fewer), ("more", more)):
+            if found:
+                clause += f"; {label} absent factors (Fisher p < {SPREAD_ALPHA:g}) with " + ", ".join(
+                    f"{r['ingredient']} ({r['kinds']['absent']} against {defaults['kinds']['absent']} of "
+                    f"{sum(r['kinds'].values())}, p = {r['absent_p']:.3f})" for r in found)
         clauses.append(clause)
     if not clauses:
         return rows, "the spread runs are not stored yet"
