@@ -192,39 +192,44 @@ def _absent_p(kinds: Mapping[str, int], reference: Mapping[str, int]) -> float:
     return float(fisher_exact(table).pvalue)
 
 
-def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -> list[dict[str, Any]]:
-    """One row per ingredient of ``{ingredient: values}`` (a :class:`SpreadRun`'s values; the
-    ``"defaults"`` entry is the reference): ``{"ingredient", "n", "mean", "std", "min", "max",
-    "difference", "interval", "spread_p", "kinds", "absent_p", "dead_latents", "diverged"}`` (the
-    defaults first), where ``difference`` is
-    the mean minus the defaults' mean with its bootstrap 95% ``interval`` and ``spread_p`` the
-    Brown–Forsythe p-value that the seeds spread as the defaults' do (both None for the defaults;
-    per comparison, not corrected for the several ingredients; so is ``absent_p``, Fisher's exact
-    test that absent factors are as frequent as the defaults'), ``kinds``
-    counts :data:`~actlib.experiments.lost_factors.FACTOR_KINDS` over the factors of every seed that
-    trained to finite losses, and a seed that ``diverged`` counts as d̄ = 0. Raises KeyError without
-    ``"defaults"``."""
+def _kinds(values: Mapping[str, Any]) -> dict[str, int]:
+    """How many factors of each :data:`~actlib.experiments.lost_factors.FACTOR_KINDS` a run's
+    finite seeds have."""
     from actlib.experiments.lost_factors import FACTOR_KINDS
 
+    kinds = dict.fromkeys(FACTOR_KINDS, 0)
+    for row in values["per_seed"]:
+        for kind in row["factors"] if row["finite"] else ():
+            kinds[kind] += 1
+    return kinds
+
+
+def _scores(values: Mapping[str, Any]) -> np.ndarray:
+    """Every seed's validation d̄, a diverged seed's as 0."""
+    return np.array([row["corrected_diag"] if row["finite"] else 0.0 for row in values["per_seed"]])
+
+
+def compare(per_ingredient: Mapping[str, Mapping[str, Any]], *, seed: int = 0) -> list[dict[str, Any]]:
+    """One row per ingredient of ``{ingredient: values}`` (a :class:`SpreadRun`'s values), the
+    defaults first: ``{"ingredient", "n", "mean", "std", "min", "max", "difference", "interval",
+    "spread_p", "kinds", "absent_p", "dead_latents", "diverged"}``.
+
+    ``difference`` is the mean minus the defaults' mean, with its bootstrap 95% ``interval``;
+    ``spread_p`` is the Brown–Forsythe p-value that the seeds spread as the defaults' do, and
+    ``absent_p`` Fisher's exact p-value that a factor is absent as often as with the defaults (all
+    None for the defaults; each per comparison, not corrected for the several ingredients).
+    ``kinds`` counts the factors of the seeds that trained to finite losses; a seed that
+    ``diverged`` scores d̄ = 0. Raises KeyError without a ``"defaults"`` entry.
+    """
     if "defaults" not in per_ingredient:
         raise KeyError(f"compare needs the 'defaults' entry; got {sorted(per_ingredient)}")
-
-    def scores(values) -> np.ndarray:
-        return np.array([row["corrected_diag"] if row["finite"] else 0.0 for row in values["per_seed"]])
-
-    reference = scores(per_ingredient["defaults"])
+    reference, reference_kinds = _scores(per_ingredient["defaults"]), _kinds(per_ingredient["defaults"])
     rows = []
-    order = ["defaults", *(name for name in per_ingredient if name != "defaults")]
-    for ingredient, values in ((name, per_ingredient[name]) for name in order):
-        d = scores(values)
-        kinds = dict.fromkeys(FACTOR_KINDS, 0)
+    for ingredient in ["defaults", *(name for name in per_ingredient if name != "defaults")]:
+        values = per_ingredient[ingredient]
+        d, kinds = _scores(values), _kinds(values)
         finite = [row for row in values["per_seed"] if row["finite"]]
-        for row in finite:
-            for kind in row["factors"]:
-                kinds[kind] += 1
         is_reference = ingredient == "defaults"
-        if is_reference:
-            reference_kinds = kinds
         rows.append({"ingredient": ingredient, "n": len(d), "mean": float(d.mean()),
                      "std": float(d.std(ddof=1)) if len(d) > 1 else 0.0, "min": float(d.min()), "max": float(d.max()),
                      "difference": None if is_reference else float(d.mean() - reference.mean()),
