@@ -35,7 +35,7 @@ import numpy as np
 
 from actlib.experiments.protocol import Run
 
-__all__ = ["INGREDIENTS", "SEEDS", "SPREAD_ALPHA", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare", "summarise"]
+__all__ = ["INGREDIENTS", "SEEDS", "REPLICATION_SEEDS", "REPLICATED", "replication", "SPREAD_ALPHA", "SPREAD_DOMAINS", "SpreadRun", "spread_runs", "stored_spread", "compare", "summarise"]
 
 #: One change from ACF's defaults per ingredient (``make_cell`` overrides; ``method_config`` goes on
 #: top of the defaults, so the 32 sampled negatives stay unless changed).
@@ -52,6 +52,10 @@ INGREDIENTS: dict[str, dict[str, Any]] = {
 }
 #: Training seeds of every ingredient (seed 0 is the searches' own, :data:`~actlib.experiments.tuning.TUNING_SEED`).
 SEEDS = tuple(range(8))
+#: Fresh seeds for a replication of the one lead of the first runs (:data:`REPLICATED`): the only
+#: ingredient whose mean moved the same way on both domains, all in-batch negatives (Algorithm 1).
+REPLICATION_SEEDS = tuple(range(8, 16))
+REPLICATED = ("defaults", "all_negatives")
 #: :func:`summarise` names an ingredient as narrowing the seeds' spread below this Brown–Forsythe p-value.
 SPREAD_ALPHA = 0.05
 #: The toy domains the spread is measured on: the two where the thesis's ACF is best (Table 4.2).
@@ -94,7 +98,9 @@ class SpreadRun(Run):
 
     @property
     def name(self) -> str:
-        return f"ch4_{self.domain}_acf_spread_{self.ingredient}"
+        """``ch4_<domain>_acf_spread_<ingredient>``; ``..._replication`` with :data:`REPLICATION_SEEDS`."""
+        suffix = "_replication" if tuple(self.seeds) == REPLICATION_SEEDS else ""
+        return f"ch4_{self.domain}_acf_spread_{self.ingredient}{suffix}"
 
     @property
     def spec(self):
@@ -155,15 +161,35 @@ class SpreadRun(Run):
 
 
 def spread_runs(domains: Sequence[str] = SPREAD_DOMAINS) -> list[SpreadRun]:
-    """Every ingredient's :class:`SpreadRun` on each of ``domains``."""
-    return [SpreadRun(domain, ingredient) for domain in domains for ingredient in INGREDIENTS]
+    """Every ingredient's :class:`SpreadRun` on each of ``domains``, then the replication runs."""
+    return [SpreadRun(domain, ingredient) for domain in domains for ingredient in INGREDIENTS] + [
+        SpreadRun(domain, ingredient, seeds=REPLICATION_SEEDS) for domain in domains for ingredient in REPLICATED]
 
 
-def stored_spread(domain: str, ingredient: str) -> dict[str, Any] | None:
-    """The stored, current full-mode values of ``SpreadRun(domain, ingredient)``, or None."""
+def stored_spread(domain: str, ingredient: str, seeds: Sequence[int] = SEEDS) -> dict[str, Any] | None:
+    """The stored, current full-mode values of ``SpreadRun(domain, ingredient, seeds)``, or None."""
     from actlib.results import lookup
 
-    return lookup(SpreadRun(domain, ingredient), "full").values
+    return lookup(SpreadRun(domain, ingredient, seeds=tuple(seeds)), "full").values
+
+
+def replication(domains: Sequence[str] = SPREAD_DOMAINS) -> str:
+    """A sentence: on :data:`REPLICATION_SEEDS`, the mean difference of all in-batch negatives from
+    the defaults with its bootstrap 95% interval, per domain stored, from the stored, current runs."""
+    clauses = []
+    for domain in domains:
+        stored = {ingredient: stored_spread(domain, ingredient, REPLICATION_SEEDS) for ingredient in REPLICATED}
+        if None in stored.values():
+            continue
+        row = compare(stored)[1]
+        low, high = row["interval"]
+        verdict = "clear of zero" if low > 0 or high < 0 else "holding zero"
+        clauses.append(f"on {domain.removeprefix('dbn_')} {row['difference']:+.3f} (95% CI [{low:+.3f}, {high:+.3f}], "
+                       f"{verdict}; {row['mean']:.3f} against {compare(stored)[0]['mean']:.3f})")
+    if not clauses:
+        return "the replication is not stored yet"
+    return (f"on {len(REPLICATION_SEEDS)} fresh seeds, all in-batch negatives against the defaults: "
+            + "; ".join(clauses))
 
 
 def _bootstrap_difference(a: np.ndarray, b: np.ndarray, *, seed: int, n: int = 10_000) -> tuple[float, float]:
