@@ -26,8 +26,12 @@ def test_each_ingredient_changes_only_its_own_settings_of_the_searchs_defaults_t
         assert changed - {"method_config"} == expected, ingredient
         assert dict(cell.method_config)["n_negatives"] == (None if ingredient == "all_negatives" else 32)
     names = {run.name for run in acf_spread.spread_runs()}
-    assert len(names) == len(acf_spread.INGREDIENTS) * len(acf_spread.SPREAD_DOMAINS)
+    assert len(names) == (len(acf_spread.INGREDIENTS) + len(acf_spread.REPLICATED)) * len(acf_spread.SPREAD_DOMAINS)
     assert "ch4_dbn_dense_dag_acf_spread_no_noise" in names
+    replication = acf_spread.SpreadRun(DOMAIN, "all_negatives", seeds=acf_spread.REPLICATION_SEEDS)
+    assert replication.name == "ch4_dbn_diagonal_acf_spread_all_negatives_replication"
+    assert not set(acf_spread.SEEDS) & set(acf_spread.REPLICATION_SEEDS)  # fresh seeds
+    assert replication.as_config()["seeds"] == list(acf_spread.REPLICATION_SEEDS)
 
 
 def test_a_spread_run_scores_each_seed_on_validation_as_the_search_does():
@@ -125,3 +129,24 @@ def test_an_ingredient_that_keeps_every_factor_is_named_by_its_absent_count(monk
     monkeypatch.setattr(acf_spread, "stored_spread", lambda domain, ingredient: stored.get(ingredient))
     _, sentence = acf_spread.summarise((DOMAIN,))
     assert "fewer absent factors (Fisher p < 0.05) with no_align (0 against 16 of 32" in sentence
+
+
+def test_the_replication_reports_the_fresh_seeds_difference(monkeypatch):
+    def values(scores):
+        return {"per_seed": [{"seed": 8 + i, "finite": True, "corrected_diag": v, "factors": ["held"] * 4,
+                              "dead_latents": 0} for i, v in enumerate(scores)]}
+
+    stored = {"defaults": values([0.5, 0.6, 0.7, 0.6]), "all_negatives": values([0.8, 0.9, 0.85, 0.85])}
+    seen = []
+
+    def fake(domain, ingredient, seeds=acf_spread.SEEDS):
+        seen.append(tuple(seeds))
+        return stored[ingredient] if domain == DOMAIN else None
+
+    monkeypatch.setattr(acf_spread, "stored_spread", fake)
+    sentence = acf_spread.replication((DOMAIN, "dbn_dense_dag"))
+    assert set(seen) == {acf_spread.REPLICATION_SEEDS}
+    assert sentence.startswith("on 8 fresh seeds") and "on diagonal +0.250 (95% CI [" in sentence
+    assert "clear of zero; 0.850 against 0.600" in sentence and "dense_dag" not in sentence
+    monkeypatch.setattr(acf_spread, "stored_spread", lambda *args, **kwargs: None)
+    assert acf_spread.replication() == "the replication is not stored yet"
