@@ -130,7 +130,7 @@ class SpreadRun(Run):
 
     def execute(self, *, progress: bool = True, resume: bool = False) -> dict[str, Any]:
         """Train and score every seed on validation (module docstring)."""
-        from actlib.experiments.lost_factors import DEAD_STD, classify_factors
+        from actlib.experiments.lost_factors import classify_factors, dead_latents
         from actlib.experiments.nash_report import HELD_R2
         from actlib.experiments.tuning import TUNING_SEED, StudyData, cell_trainer
         from actlib.metrics import r2_matrix
@@ -146,13 +146,12 @@ class SpreadRun(Run):
             row: dict[str, Any] = {"seed": int(seed), "finite": bool(finite)}
             if finite:
                 z = np.asarray(trainer.encode(data.validation.obs))
-                scores = data.score(z)
-                r2 = r2_matrix(z, states, seed=TUNING_SEED)
+                entry = data.latent_scores(z)  # the search's scores and their R² matrix, fitted once
+                scores, r2 = data.score(z, entry=entry), np.asarray(entry["r2"])
                 joint = r2_matrix(z, states, z_blocks=[list(range(z.shape[1]))], seed=TUNING_SEED)[0]
                 std = z.std(axis=0)
                 row.update(corrected_diag=float(scores["value"]), diag=float(scores["diag"]), r2=r2.tolist(),
-                           joint_r2=joint.tolist(), latent_std=std.tolist(),
-                           dead_latents=int((std < DEAD_STD * std.max()).sum()),
+                           joint_r2=joint.tolist(), latent_std=std.tolist(), dead_latents=dead_latents(std),
                            factors=classify_factors(r2, joint, HELD_R2))
             rows.append(row)
             if progress:
@@ -181,11 +180,11 @@ def replication(domains: Sequence[str] = SPREAD_DOMAINS) -> str:
         stored = {ingredient: stored_spread(domain, ingredient, REPLICATION_SEEDS) for ingredient in REPLICATED}
         if None in stored.values():
             continue
-        row = compare(stored)[1]
+        defaults, row = compare(stored)
         low, high = row["interval"]
         verdict = "clear of zero" if low > 0 or high < 0 else "holding zero"
         clauses.append(f"on {domain.removeprefix('dbn_')} {row['difference']:+.3f} (95% CI [{low:+.3f}, {high:+.3f}], "
-                       f"{verdict}; {row['mean']:.3f} against {compare(stored)[0]['mean']:.3f})")
+                       f"{verdict}; {row['mean']:.3f} against {defaults['mean']:.3f})")
     if not clauses:
         return "the replication is not stored yet"
     return (f"on {len(REPLICATION_SEEDS)} fresh seeds, all in-batch negatives against the defaults: "

@@ -86,7 +86,7 @@ from actlib.experiments.factorization import FactorizationCell, train_cell
 from actlib.experiments.protocol import Run
 from actlib.methods.nash_acf import FACTOR_DISAGREEMENTS
 
-__all__ = ["DEAD_STD", "FACTOR_KINDS", "LONGER_ADAPTER", "LOG_SCALE_BOUND", "RESTARTS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
+__all__ = ["DEAD_STD", "FACTOR_KINDS", "dead_latents", "LONGER_ADAPTER", "LOG_SCALE_BOUND", "RESTARTS", "LostFactorsCell", "best_rescaling", "classify_factors", "linear_oracle",
            "lost_factors_cell", "summarise", "oracle_gap", "objective_ranks", "longer_training", "other_starts",
            "scale_free"]
 
@@ -103,6 +103,13 @@ LOG_SCALE_BOUND = 4.0
 RESTARTS = 4
 #: What becomes of each factor, from the per-latent and joint R² (:func:`classify_factors`).
 FACTOR_KINDS = ("held", "split", "mixed", "absent")
+
+
+def dead_latents(latent_std) -> int:
+    """How many latents of per-latent standard deviations ``latent_std`` ``[K]`` are *dead*
+    (below :data:`DEAD_STD` of the largest)."""
+    std = np.asarray(latent_std, dtype=float)
+    return int((std < DEAD_STD * std.max()).sum())
 
 
 def classify_factors(r2, joint_r2, threshold: float) -> list[str]:
@@ -268,7 +275,7 @@ class LostFactorsCell(Run):
             standardised_objective, standardised_diag = self._scored_adapter(self.adapter_steps, standardise_outputs=True,
                                                                              **scored)
             rows.append({"seed": int(seed), "r2": r2.tolist(), "joint_r2": joint.tolist(), "latent_std": std.tolist(),
-                         "dead_latents": int((std < DEAD_STD * std.max()).sum()),
+                         "dead_latents": dead_latents(std),
                          "factors": classify_factors(r2, joint, HELD_R2),
                          "corrected_diag": score_latents(z, states, seed=seed, baseline=baseline)["corrected"]["diag"],
                          "adapter_corrected_diag": adapter_diag,

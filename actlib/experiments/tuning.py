@@ -470,9 +470,15 @@ class StudyData:
 
             self.baseline = baseline_r2(self.validation.state, seed=spec.data_seed)
 
-    def score(self, z: np.ndarray) -> dict[str, Any]:
-        """Validation scores of latents ``z`` ``[N, K]``; ``value`` is the search's objective."""
-        entry = score_latents(z, self.validation.state, seed=TUNING_SEED, baseline=self.baseline)
+    def latent_scores(self, z: np.ndarray) -> dict[str, Any]:
+        """:func:`~actlib.experiments.factorization.score_latents` of latents ``z`` ``[N, K]`` on the
+        validation set (the R² matrix and every score, corrected on the toy domains)."""
+        return score_latents(z, self.validation.state, seed=TUNING_SEED, baseline=self.baseline)
+
+    def score(self, z: np.ndarray, *, entry: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Validation scores of latents ``z`` ``[N, K]``; ``value`` is the search's objective.
+        ``entry``: :meth:`latent_scores` of ``z``, when the caller has it."""
+        entry = self.latent_scores(z) if entry is None else entry
         scores = {k: entry[k] for k in ("diag", "off_ch3", "off_mean", "off_max")}
         if self.baseline is not None:
             scores["corrected_diag"] = entry["corrected"]["diag"]
